@@ -1,0 +1,192 @@
+"""The per-device odometry pipeline shared by streaming, REST and `ionet evaluate`.
+
+samples -> resampler (100 Hz grid) -> last `window` samples -> one window per `stride` new
+samples -> attachment detector -> [model, run by the caller] -> integration -> poses.
+
+Inference is left to the caller (`push` returns jobs, `complete` takes their outputs) so the
+service can batch windows across devices; `track` runs the same steps on a whole recording.
+Windows of a segment's first 2 s are left-padded with its first sample (see `core.windows`).
+A gap in the samples (see `core.resample`) starts a new segment: the window refills from that
+point, the pose carries on from where it was, and no motion is invented across the gap.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ionet.core.attachment import AttachmentDetector
+from ionet.core.integrate import Integrator
+from ionet.core.registry import ModelRegistry
+from ionet.core.resample import Resampler
+from ionet.core.windows import STRIDE, WINDOW, windows_at
+
+
+@dataclass
+class Pose:
+    """Device time of the stride's last sample; metres from the origin; psi radians CCW."""
+
+    t: float
+    x: float
+    y: float
+    psi: float
+    attachment: str
+
+
+@dataclass
+class WindowJob:
+    """One stride's window, ready for the model named by `attachment`."""
+
+    index: int
+    t: float
+    window: np.ndarray
+    attachment: str
+
+
+class Tracker:
+    """One device's state: small and serialisable (`state_dict` / `from_state`)."""
+
+    def __init__(
+        self,
+        registry: ModelRegistry,
+        attachment: str = "auto",
+        initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.registry = registry
+        classifier = registry.classifier
+        self.detector = AttachmentDetector(
+            classes=classifier.classes if classifier else registry.attachments,
+            switch_windows=classifier.switch_windows if classifier else 1,
+        )
+        self.detector.set_override(attachment)
+        self.resampler = Resampler()
+        self.integrator = Integrator(*initial)
+        self.window, self.stride = WINDOW, STRIDE
+        self._segment = -1
+        self._count = 0  # grid samples seen in the current segment
+        self._tail = np.zeros((0, 6))  # the segment's last window-1 grid samples
+        self._issued = 0  # jobs handed out
+        self._completed = 0  # jobs integrated
+
+    def set_attachment(self, value: str) -> None:
+        """"auto" returns to detection; any attachment overrides it from the next window."""
+        self.detector.set_override(value)
+
+    @property
+    def counters(self) -> dict[str, int]:
+        r = self.resampler
+        return {
+            "samples": r.accepted,
+            "dropped_duplicate": r.dropped_duplicate,
+            "dropped_out_of_order": r.dropped_out_of_order,
+            "dropped_nonfinite": r.dropped_nonfinite,
+            "segments": r.segments,
+            "windows": self._issued,
+            "attachment_switches": self.detector.switches,
+        }
+
+    def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
+        """Take raw samples t [N], x [N, 6]; return the windows whose strides they complete."""
+        jobs: list[WindowJob] = []
+        for chunk in self.resampler.push(t, x):
+            if chunk.segment != self._segment:
+                self._segment, self._count, self._tail = chunk.segment, 0, np.zeros((0, 6))
+            hist = np.vstack([self._tail, chunk.x])
+            base = self._count - len(self._tail)  # segment index of hist[0]
+            first = -(-max(self._count, self.stride) // self.stride) * self.stride
+            ends = np.arange(first, self._count + len(chunk.x), self.stride)
+            if len(ends):
+                wins = windows_at(hist, ends - base, self.window).astype(np.float32)
+                proba = self._classify(wins)
+                for j, end in enumerate(ends):
+                    name = self.detector.update(None if proba is None else proba[j])
+                    jobs.append(WindowJob(self._issued, float(chunk.t[end - self._count]),
+                                          wins[j], name))
+                    self._issued += 1
+            self._count += len(chunk.x)
+            self._tail = hist[-(self.window - 1) :]
+        return jobs
+
+    def _classify(self, windows: np.ndarray) -> np.ndarray | None:
+        if self.registry.classifier is None or self.detector.override is not None:
+            return None
+        return self.registry.classifier.predict_proba(windows)
+
+    def complete(self, jobs: list[WindowJob], out: np.ndarray) -> list[Pose]:
+        """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order."""
+        out = np.asarray(out, dtype=np.float64).reshape(len(jobs), 2)
+        for k, job in enumerate(jobs):
+            if job.index != self._completed + k:
+                raise ValueError(f"job {job.index} completed out of order")
+        xy, psi = self.integrator.step(out[:, 0], out[:, 1])
+        self._completed += len(jobs)
+        return [
+            Pose(job.t, float(p[0]), float(p[1]), float(h), job.attachment)
+            for job, p, h in zip(jobs, xy, psi, strict=True)
+        ]
+
+    def state_dict(self) -> dict[str, Any]:
+        """Plain JSON-able state (the registry is not part of it)."""
+        det = self.detector.state_dict()
+        return {
+            "resampler": self.resampler.state_dict(),
+            "integrator": self.integrator.state_dict(),
+            "detector": {**det, "classes": list(self.detector.classes)},
+            "segment": self._segment,
+            "count": self._count,
+            "tail": self._tail.tolist(),
+            "issued": self._issued,
+            "completed": self._completed,
+        }
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any], registry: ModelRegistry) -> Tracker:
+        tr = cls(registry)
+        tr.resampler = Resampler.from_state(state["resampler"])
+        tr.integrator = Integrator(**state["integrator"])
+        det = dict(state["detector"])
+        tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
+        tr._segment, tr._count = int(state["segment"]), int(state["count"])
+        tr._tail = np.array(state["tail"], dtype=np.float64).reshape(-1, 6)
+        tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
+        return tr
+
+
+def run_jobs(registry: ModelRegistry, jobs: list[WindowJob]) -> np.ndarray:
+    """[K, 2] outputs for `jobs`, one model call per attachment (the batch path)."""
+    out = np.zeros((len(jobs), 2))
+    groups: dict[str, list[int]] = defaultdict(list)
+    for k, job in enumerate(jobs):
+        groups[job.attachment].append(k)
+    for name, idx in groups.items():
+        batch = np.stack([jobs[k].window for k in idx])
+        out[idx] = registry.odometry(name).predict(batch)
+    return out
+
+
+def segments_of(poses: list[Pose]) -> list[tuple[float, float, str]]:
+    """Runs of consecutive poses computed with the same attachment: (t0, t1, attachment)."""
+    runs: list[tuple[float, float, str]] = []
+    for p in poses:
+        if runs and runs[-1][2] == p.attachment:
+            runs[-1] = (runs[-1][0], p.t, p.attachment)
+        else:
+            runs.append((p.t, p.t, p.attachment))
+    return runs
+
+
+def track(
+    registry: ModelRegistry,
+    t: np.ndarray,
+    x: np.ndarray,
+    attachment: str = "auto",
+    initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> tuple[list[Pose], list[tuple[float, float, str]]]:
+    """A whole recording through one `Tracker`: its poses and attachment segments."""
+    tracker = Tracker(registry, attachment, initial)
+    jobs = tracker.push(t, x)
+    poses = tracker.complete(jobs, run_jobs(registry, jobs))
+    return poses, segments_of(poses)

@@ -1,0 +1,57 @@
+"""The house rules on imports: core is pure, service and training never import each other."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "service" / "ionet"
+FORBIDDEN_IN_CORE = ("torch", "fastapi", "starlette", "uvicorn", "websockets", "prometheus_client")
+
+
+def imported_modules(folder: Path) -> dict[Path, set[str]]:
+    found: dict[Path, set[str]] = {}
+    for path in folder.rglob("*.py"):
+        names: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+        found[path] = names
+    return found
+
+
+def offenders(folder: Path, prefixes: tuple[str, ...]) -> list[str]:
+    return [
+        f"{path.relative_to(PKG)}: {name}"
+        for path, names in imported_modules(folder).items()
+        for name in names
+        if name.split(".")[0] in prefixes or name.startswith(prefixes)
+    ]
+
+
+def test_core_imports_no_web_framework_and_no_torch() -> None:
+    assert offenders(PKG / "core", FORBIDDEN_IN_CORE) == []
+    modules = sorted(
+        "ionet.core." + ".".join(p.relative_to(PKG / "core").with_suffix("").parts)
+        for p in (PKG / "core").rglob("*.py")
+        if p.name != "__init__.py"
+    )
+    code = (
+        "import importlib, sys\n"
+        f"for m in {modules!r}: importlib.import_module(m)\n"
+        f"print(sorted(m for m in sys.modules if m.split('.')[0] in {FORBIDDEN_IN_CORE!r}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_service_and_training_never_import_each_other() -> None:
+    if (PKG / "api").exists():
+        assert offenders(PKG / "api", ("ionet.training", "torch")) == []
+    if (PKG / "training").exists():
+        assert offenders(PKG / "training", ("ionet.api",)) == []
