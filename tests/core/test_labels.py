@@ -81,8 +81,8 @@ def test_integrator_in_chunks_equals_batch() -> None:
     batch = integrate(np.arange(500), dl, dpsi, 1.0, 2.0, 0.5)
     it = Integrator(1.0, 2.0, 0.5)
     parts = [it.step(dl[a:b], dpsi[a:b]) for a, b in [(0, 7), (7, 250), (250, 500)]]
-    np.testing.assert_allclose(np.vstack([p[0] for p in parts]), batch.xy, atol=1e-9)
-    np.testing.assert_allclose(np.concatenate([p[1] for p in parts]), batch.psi, atol=1e-12)
+    np.testing.assert_array_equal(np.vstack([p[0] for p in parts]), batch.xy)
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts]), batch.psi)
 
 
 def test_integration_is_the_papers_cartesian_projection() -> None:

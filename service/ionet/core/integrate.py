@@ -23,6 +23,12 @@ class Trajectory:
         return len(self.t)
 
 
+def running_sum(start: float, steps: np.ndarray) -> np.ndarray:
+    """start + steps[0], then + steps[1], ...: added left to right, so splitting `steps` into
+    chunks (a stream) gives bit-identical sums to one call (a batch)."""
+    return np.cumsum(np.concatenate([[start], steps]))[1:]
+
+
 @dataclass
 class Integrator:
     """Running pose; small and serialisable (`asdict`) so a session can be resumed."""
@@ -34,9 +40,9 @@ class Integrator:
     def step(self, dl: np.ndarray, dpsi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply consecutive displacements; returns xy [K,2] and psi [K] after each one."""
         dl = np.asarray(dl, dtype=np.float64).reshape(-1)
-        psi = self.psi + np.cumsum(np.asarray(dpsi, dtype=np.float64).reshape(-1))
+        psi = running_sum(self.psi, np.asarray(dpsi, dtype=np.float64).reshape(-1))
         xy = np.column_stack(
-            [self.x + np.cumsum(dl * np.cos(psi)), self.y + np.cumsum(dl * np.sin(psi))]
+            [running_sum(self.x, dl * np.cos(psi)), running_sum(self.y, dl * np.sin(psi))]
         )
         if len(dl):
             self.x, self.y, self.psi = float(xy[-1, 0]), float(xy[-1, 1]), float(psi[-1])
@@ -47,7 +53,11 @@ class Integrator:
 
 
 def integrate(
-    t: np.ndarray, dl: np.ndarray, dpsi: np.ndarray, x0: float = 0.0, y0: float = 0.0,
+    t: np.ndarray,
+    dl: np.ndarray,
+    dpsi: np.ndarray,
+    x0: float = 0.0,
+    y0: float = 0.0,
     psi0: float = 0.0,
 ) -> Trajectory:
     """Batch integration; identical to feeding the same displacements to an `Integrator`."""

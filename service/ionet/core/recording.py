@@ -18,15 +18,19 @@ class GroundTruth:
 
     t: np.ndarray
     xy: np.ndarray
-    valid: np.ndarray | None = None  # False where the source flags a glitch (e.g. Vicon jumps)
+    # False where the source flags a glitch (e.g. Vicon jumps); empty means all valid.
+    valid: np.ndarray = field(default_factory=lambda: np.ones(0, dtype=bool))
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=np.float64)
         self.xy = np.asarray(self.xy, dtype=np.float64).reshape(-1, 2)
         if len(self.t) != len(self.xy):
             raise ValueError(f"ground truth has {len(self.t)} times but {len(self.xy)} positions")
-        if self.valid is None:
+        self.valid = np.asarray(self.valid, dtype=bool)
+        if len(self.valid) == 0:
             self.valid = np.ones(len(self.t), dtype=bool)
+        if len(self.valid) != len(self.t):
+            raise ValueError(f"ground truth has {len(self.t)} times but {len(self.valid)} flags")
 
 
 @dataclass

@@ -56,6 +56,10 @@ class Tracker:
         initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         self.registry = registry
+        for name in registry.attachments:
+            if registry.odometry(name).offset != 0:
+                # Poses carry the time of the window's last sample: that needs last-stride labels.
+                raise ValueError(f"model for {name} labels an interval other than the last stride")
         classifier = registry.classifier
         self.detector = AttachmentDetector(
             classes=classifier.classes if classifier else registry.attachments,
@@ -72,7 +76,7 @@ class Tracker:
         self._completed = 0  # jobs integrated
 
     def set_attachment(self, value: str) -> None:
-        """"auto" returns to detection; any attachment overrides it from the next window."""
+        """ "auto" returns to detection; any attachment overrides it from the next window."""
         self.detector.set_override(value)
 
     @property
@@ -103,8 +107,9 @@ class Tracker:
                 proba = self._classify(wins)
                 for j, end in enumerate(ends):
                     name = self.detector.update(None if proba is None else proba[j])
-                    jobs.append(WindowJob(self._issued, float(chunk.t[end - self._count]),
-                                          wins[j], name))
+                    jobs.append(
+                        WindowJob(self._issued, float(chunk.t[end - self._count]), wins[j], name)
+                    )
                     self._issued += 1
             self._count += len(chunk.x)
             self._tail = hist[-(self.window - 1) :]

@@ -31,8 +31,9 @@ def samples_to_recording(
         raise RecordingFormatError(f"row {int(np.argmax(bad))} holds a non-finite value")
     if attachment is not None and attachment not in PLACEMENTS:
         raise RecordingFormatError(f"unknown attachment {attachment!r}; one of {PLACEMENTS}")
-    return Recording(name=name, t=arr[:, 0], acc=arr[:, 1:4], gyro=arr[:, 4:7],
-                     attachment=attachment)
+    return Recording(
+        name=name, t=arr[:, 0], acc=arr[:, 1:4], gyro=arr[:, 4:7], attachment=attachment
+    )
 
 
 def parse_csv(text: str, name: str = "user") -> Recording:

@@ -1,0 +1,39 @@
+"""IONet as an evaluation method: the shipped ONNX models through the service's own tracker."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from ionet.core.integrate import Trajectory
+from ionet.core.recording import Recording
+from ionet.core.registry import ModelRegistry
+from ionet.core.tracker import track
+
+ATTACHMENT_MODES = ("auto", "true")
+
+
+@lru_cache(maxsize=4)
+def shipped(precision: str | None) -> ModelRegistry:
+    return ModelRegistry.load(precision=precision)
+
+
+def ionet(rec: Recording, attachment: str = "auto", precision: str | None = None) -> Trajectory:
+    """Poses of `rec` as `POST /v1/trajectory` would give them.
+
+    attachment "auto" lets the classifier decide, as a phone without a hint would; "true" uses
+    the recording's labelled attachment, or detection where no model is trained for it (RIDI
+    "body").
+    """
+    if attachment not in ATTACHMENT_MODES:
+        raise ValueError(f"attachment mode must be one of {ATTACHMENT_MODES}, got {attachment!r}")
+    registry = shipped(precision)
+    hint = rec.attachment if attachment == "true" else None
+    mode = hint if hint in registry.attachments else "auto"
+    poses, _ = track(registry, rec.t, rec.imu, attachment=mode)
+    return Trajectory(
+        t=np.array([p.t for p in poses]),
+        xy=np.array([[p.x, p.y] for p in poses]).reshape(-1, 2),
+        psi=np.array([p.psi for p in poses]),
+    )

@@ -1,0 +1,119 @@
+"""The per-device pipeline: streamed in any chunking it equals the batch path, bit for bit."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from ionet.core.recording import Recording
+from ionet.core.registry import ModelRegistry
+from ionet.core.synthetic import synthesize
+from ionet.core.tracker import Pose, Tracker, run_jobs, segments_of, track
+
+
+@pytest.fixture(scope="module")
+def registry() -> ModelRegistry:
+    return ModelRegistry.load()
+
+
+@pytest.fixture(scope="module")
+def walk() -> Recording:
+    return synthesize("handheld", duration_s=25.0, seed=3)
+
+
+def stream(tracker: Tracker, t: np.ndarray, x: np.ndarray, sizes: list[int]) -> list[Pose]:
+    poses: list[Pose] = []
+    bounds = np.cumsum([0, *sizes])
+    for a, b in itertools.pairwise(bounds):
+        jobs = tracker.push(t[a:b], x[a:b])
+        poses += tracker.complete(jobs, run_jobs(tracker.registry, jobs))
+    return poses
+
+
+def chunk_sizes(n: int, seed: int) -> list[int]:
+    rng = np.random.default_rng(seed)
+    sizes: list[int] = []
+    while sum(sizes) < n:
+        sizes.append(int(rng.integers(1, 40)))
+    sizes[-1] -= sum(sizes) - n
+    return sizes
+
+
+def test_streaming_equals_batch(registry: ModelRegistry, walk: Recording) -> None:
+    batch, _ = track(registry, walk.t, walk.imu)
+    streamed = stream(Tracker(registry), walk.t, walk.imu, chunk_sizes(len(walk.t), 0))
+    assert len(streamed) == len(batch)
+    assert [(p.t, p.x, p.y, p.psi) for p in streamed] == [(p.t, p.x, p.y, p.psi) for p in batch]
+    assert [p.attachment for p in streamed] == [p.attachment for p in batch]
+
+
+def test_a_pose_for_every_stride_from_the_start(registry: ModelRegistry, walk: Recording) -> None:
+    poses, segments = track(registry, walk.t, walk.imu)
+    assert len(poses) == (len(walk.t) - 1) // 10
+    np.testing.assert_allclose([p.t for p in poses], walk.t[10::10][: len(poses)], atol=1e-9)
+    assert segments[0][0] == poses[0].t and segments[-1][1] == poses[-1].t
+    assert all(np.isfinite([p.x, p.y, p.psi]).all() for p in poses)
+
+
+def test_override_wins(registry: ModelRegistry, walk: Recording) -> None:
+    poses, segments = track(registry, walk.t, walk.imu, attachment="trolley")
+    assert {p.attachment for p in poses} == {"trolley"}
+    assert segments == [(poses[0].t, poses[-1].t, "trolley")]
+
+
+def test_initial_pose_is_the_origin_of_the_track(registry: ModelRegistry, walk: Recording) -> None:
+    a, _ = track(registry, walk.t[:400], walk.imu[:400])
+    b, _ = track(registry, walk.t[:400], walk.imu[:400], initial=(5.0, -2.0, 0.0))
+    assert b[0].x - a[0].x == pytest.approx(5.0) and b[0].y - a[0].y == pytest.approx(-2.0)
+
+
+def test_state_round_trip_resumes_identically(registry: ModelRegistry, walk: Recording) -> None:
+    whole = stream(Tracker(registry), walk.t, walk.imu, [len(walk.t)])
+    first = Tracker(registry)
+    half = len(walk.t) // 2 + 3
+    part1 = stream(first, walk.t[:half], walk.imu[:half], [half])
+    resumed = Tracker.from_state(json.loads(json.dumps(first.state_dict())), registry)
+    rest = len(walk.t) - half
+    part2 = stream(resumed, walk.t[half:], walk.imu[half:], [rest])
+    assert [(p.t, p.x, p.y) for p in part1 + part2] == [(p.t, p.x, p.y) for p in whole]
+
+
+def test_gap_starts_a_new_segment_without_inventing_motion(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    t = walk.t.copy()
+    t[1000:] += 5.0  # the phone sent nothing for 5 s
+    tracker = Tracker(registry)
+    poses = stream(tracker, t, walk.imu, [len(t)])
+    assert tracker.counters["segments"] == 2
+    times = np.array([p.t for p in poses])
+    assert not ((times > t[999]) & (times < t[1000])).any()
+    # Both segments give a pose per stride of their own.
+    assert len(poses) == (1000 - 1) // 10 + (len(t) - 1000 - 1) // 10
+
+
+def test_drops_are_counted(registry: ModelRegistry, walk: Recording) -> None:
+    t, x = walk.t[:300].copy(), walk.imu[:300].copy()
+    t[100] = t[99]  # duplicate
+    t[200] = t[150]  # back in time
+    x[250, 2] = np.nan
+    tracker = Tracker(registry)
+    stream(tracker, t, x, [300])
+    c = tracker.counters
+    assert (c["dropped_duplicate"], c["dropped_out_of_order"], c["dropped_nonfinite"]) == (1, 1, 1)
+    assert c["samples"] == 297
+
+
+def test_completing_out_of_order_is_refused(registry: ModelRegistry, walk: Recording) -> None:
+    tracker = Tracker(registry)
+    jobs = tracker.push(walk.t[:300], walk.imu[:300])
+    with pytest.raises(ValueError, match="out of order"):
+        tracker.complete(jobs[1:], np.zeros((len(jobs) - 1, 2)))
+
+
+def test_segments_group_consecutive_attachments() -> None:
+    poses = [Pose(float(i), 0, 0, 0, a) for i, a in enumerate("aabbba")]
+    assert segments_of(poses) == [(0.0, 1.0, "a"), (2.0, 4.0, "b"), (5.0, 5.0, "a")]
