@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ def test_every_entry_is_a_known_split() -> None:
         if isinstance(entry, dict):
             blocks = sorted(entry.values())
             assert blocks[0][0] == 0.0 and blocks[-1][1] == 1.0, name
-            assert all(a[1] == b[0] for a, b in zip(blocks, blocks[1:], strict=False)), name
+            assert all(a[1] == b[0] for a, b in itertools.pairwise(blocks)), name
         else:
             assert entry in ("train", "val", "test"), name
 
@@ -34,7 +35,7 @@ def test_split_covers_every_real_sequence_without_overlap(data_root: Path) -> No
     assert all(parts.values())
     pocket = {s: [r for r in p if r.name.startswith("oxiod/pocket")] for s, p in parts.items()}
     spans = sorted((r.t[0], r.t[-1]) for p in pocket.values() for r in p)
-    assert len(spans) == 3 and all(a[1] < b[0] for a, b in zip(spans, spans[1:], strict=False))
+    assert len(spans) == 3 and all(a[1] < b[0] for a, b in itertools.pairwise(spans))
     assert len(select(recs, "all")) == len(recs)
 
 

@@ -95,5 +95,6 @@ def polar_labels(
     # Signed length along the (held) heading: equals |d| while moving; while standing, jitter
     # then cancels out instead of piling up along the held direction.
     dl = d[:, 0] * np.cos(psi) + d[:, 1] * np.sin(psi)
-    return Labels(dl=dl, dpsi=dpsi, psi0=psi0, valid=ok, ends=np.asarray(ends), offset=offset,
-                  stride=stride)
+    return Labels(
+        dl=dl, dpsi=dpsi, psi0=psi0, valid=ok, ends=np.asarray(ends), offset=offset, stride=stride
+    )

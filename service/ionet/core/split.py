@@ -7,15 +7,17 @@ from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
-
 from ionet.core.recording import GroundTruth, Recording
 
 SPLITS = ("train", "val", "test", "all")
 
 
 def load_split(path: Path | None = None) -> dict[str, str | dict[str, list[float]]]:
-    text = path.read_text() if path else resources.files("ionet.data").joinpath(
-        "split.json").read_text()
+    text = (
+        path.read_text()
+        if path
+        else resources.files("ionet.data").joinpath("split.json").read_text()
+    )
     return json.loads(text)["sequences"]
 
 
@@ -32,9 +34,7 @@ def crop(rec: Recording, frac0: float, frac1: float) -> Recording:
     return replace(rec, name=name, t=rec.t[keep], acc=rec.acc[keep], gyro=rec.gyro[keep], gt=gt)
 
 
-def select(
-    recordings: list[Recording], split: str, table: dict | None = None
-) -> list[Recording]:
+def select(recordings: list[Recording], split: str, table: dict | None = None) -> list[Recording]:
     """Recordings (or blocks of them) in `split`; "all" keeps every one, named or not."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; one of {SPLITS}")
@@ -55,6 +55,3 @@ def sequence_split(name: str, table: dict | None = None) -> str | None:
     """The split a whole sequence belongs to ("mixed" when cut into blocks), None if unnamed."""
     entry = (load_split() if table is None else table).get(name)
     return "mixed" if isinstance(entry, dict) else entry
-
-
-
