@@ -43,7 +43,7 @@ def chunk_sizes(n: int, seed: int) -> list[int]:
 
 
 def test_streaming_equals_batch(registry: ModelRegistry, walk: Recording) -> None:
-    batch, _ = track(registry, walk.t, walk.imu)
+    batch = track(registry, walk.t, walk.imu).poses
     streamed = stream(Tracker(registry), walk.t, walk.imu, chunk_sizes(len(walk.t), 0))
     assert len(streamed) == len(batch)
     assert [(p.t, p.x, p.y, p.psi) for p in streamed] == [(p.t, p.x, p.y, p.psi) for p in batch]
@@ -51,7 +51,9 @@ def test_streaming_equals_batch(registry: ModelRegistry, walk: Recording) -> Non
 
 
 def test_a_pose_for_every_stride_from_the_start(registry: ModelRegistry, walk: Recording) -> None:
-    poses, segments = track(registry, walk.t, walk.imu)
+    result = track(registry, walk.t, walk.imu)
+    poses, segments = result.poses, result.segments
+    assert sum(result.windows.values()) == len(poses) == result.counters["windows"]
     assert len(poses) == (len(walk.t) - 1) // 10
     np.testing.assert_allclose([p.t for p in poses], walk.t[10::10][: len(poses)], atol=1e-9)
     assert segments[0][0] == poses[0].t and segments[-1][1] == poses[-1].t
@@ -59,14 +61,15 @@ def test_a_pose_for_every_stride_from_the_start(registry: ModelRegistry, walk: R
 
 
 def test_override_wins(registry: ModelRegistry, walk: Recording) -> None:
-    poses, segments = track(registry, walk.t, walk.imu, attachment="trolley")
+    result = track(registry, walk.t, walk.imu, attachment="trolley")
+    poses, segments = result.poses, result.segments
     assert {p.attachment for p in poses} == {"trolley"}
     assert segments == [(poses[0].t, poses[-1].t, "trolley")]
 
 
 def test_initial_pose_is_the_origin_of_the_track(registry: ModelRegistry, walk: Recording) -> None:
-    a, _ = track(registry, walk.t[:400], walk.imu[:400])
-    b, _ = track(registry, walk.t[:400], walk.imu[:400], initial=(5.0, -2.0, 0.0))
+    a = track(registry, walk.t[:400], walk.imu[:400]).poses
+    b = track(registry, walk.t[:400], walk.imu[:400], initial=(5.0, -2.0, 0.0)).poses
     assert b[0].x - a[0].x == pytest.approx(5.0) and b[0].y - a[0].y == pytest.approx(-2.0)
 
 

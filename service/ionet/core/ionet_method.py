@@ -31,7 +31,7 @@ def ionet(rec: Recording, attachment: str = "auto", precision: str | None = None
     registry = shipped(precision)
     hint = rec.attachment if attachment == "true" else None
     mode = hint if hint in registry.attachments else "auto"
-    poses, _ = track(registry, rec.t, rec.imu, attachment=mode)
+    poses = track(registry, rec.t, rec.imu, attachment=mode).poses
     return Trajectory(
         t=np.array([p.t for p in poses]),
         xy=np.array([[p.x, p.y] for p in poses]).reshape(-1, 2),

@@ -12,7 +12,7 @@ point, the pose carries on from where it was, and no motion is invented across t
 
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass
 from typing import Any
 
@@ -183,15 +183,27 @@ def segments_of(poses: list[Pose]) -> list[tuple[float, float, str]]:
     return runs
 
 
+@dataclass
+class TrackResult:
+    """A whole recording's poses, attachment segments (t0, t1, attachment), the tracker's
+    counters and the number of windows each model ran."""
+
+    poses: list[Pose]
+    segments: list[tuple[float, float, str]]
+    counters: dict[str, int]
+    windows: Counter[str]
+
+
 def track(
     registry: ModelRegistry,
     t: np.ndarray,
     x: np.ndarray,
     attachment: str = "auto",
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
-) -> tuple[list[Pose], list[tuple[float, float, str]]]:
-    """A whole recording through one `Tracker`: its poses and attachment segments."""
+) -> TrackResult:
+    """A whole recording through one `Tracker`, one model call per attachment."""
     tracker = Tracker(registry, attachment, initial)
     jobs = tracker.push(t, x)
     poses = tracker.complete(jobs, run_jobs(registry, jobs))
-    return poses, segments_of(poses)
+    windows = Counter(registry.odometry(j.attachment).name for j in jobs)
+    return TrackResult(poses, segments_of(poses), tracker.counters, windows)

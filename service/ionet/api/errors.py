@@ -1,0 +1,40 @@
+"""Stable error codes shared by the WebSocket and REST APIs (see docs/protocol.md)."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Code(StrEnum):
+    # Recoverable on a stream: reported, counted, the session goes on.
+    BAD_JSON = "bad_json"
+    BAD_FRAME = "bad_frame"
+    UNKNOWN_TYPE = "unknown_type"
+    BAD_ATTACHMENT = "bad_attachment"
+    NON_FINITE = "non_finite"
+    TIME_BACKWARDS = "time_backwards"
+    DUPLICATE_TIME = "duplicate_time"
+    SEQ_GAP = "seq_gap"
+    # End a stream (close code in docs/protocol.md).
+    BAD_DEVICE_ID = "bad_device_id"
+    BAD_HELLO = "bad_hello"
+    HELLO_AFTER_START = "hello_after_start"
+    FRAME_TOO_BIG = "frame_too_big"
+    REPLACED = "replaced"
+    OVERLOADED = "overloaded"
+    NOT_READY = "not_ready"
+    INTERNAL = "internal"
+    # REST only.
+    BAD_SAMPLES = "bad_samples"
+    BAD_INITIAL = "bad_initial"
+    TOO_LARGE = "too_large"
+    UNSUPPORTED_MEDIA_TYPE = "unsupported_media_type"
+
+
+class ApiError(Exception):
+    """An error with its stable code; `message` is for people and may change."""
+
+    def __init__(self, code: Code, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message

@@ -1,0 +1,95 @@
+"""Prometheus metrics of one service instance, in a registry of their own.
+
+The names are a contract with the Grafana dashboard: change them only together. No metric is
+labelled by device: the number of devices is unbounded, label values must not be.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from prometheus_client import (
+    CollectorRegistry,
+    Counter,
+    Gauge,
+    Histogram,
+    disable_created_metrics,
+    generate_latest,
+)
+
+# `*_created` series double the output and no dashboard or alert reads them.
+disable_created_metrics()
+
+# Fine between 1 and 100 ms, where batching deadlines and inference times live.
+TIME_BUCKETS = (
+    0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1,
+    0.15, 0.25, 0.5, 1.0,
+)  # fmt: skip
+BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128)
+
+
+class Metrics:
+    """The service's metrics; a fresh registry per instance keeps test servers independent."""
+
+    def __init__(self) -> None:
+        self.registry = CollectorRegistry()
+        r = self.registry
+        self.pose_latency = Histogram(
+            "ionet_pose_latency_seconds",
+            "Stride complete (samples received) to pose sent",
+            buckets=TIME_BUCKETS,
+            registry=r,
+        )
+        self.queue_wait = Histogram(
+            "ionet_queue_wait_seconds",
+            "Window queued to its batch starting inference",
+            ["model"],
+            buckets=TIME_BUCKETS,
+            registry=r,
+        )
+        self.inference = Histogram(
+            "ionet_inference_seconds",
+            "Model run time per micro-batch",
+            ["model"],
+            buckets=TIME_BUCKETS,
+            registry=r,
+        )
+        self.batch_size = Histogram(
+            "ionet_batch_size",
+            "Windows per micro-batch",
+            ["model"],
+            buckets=BATCH_BUCKETS,
+            registry=r,
+        )
+        self.sessions = Gauge("ionet_sessions", "Open streaming sessions", registry=r)
+        self.samples = Counter("ionet_samples_total", "IMU samples received", registry=r)
+        self.samples_dropped = Counter(
+            "ionet_samples_dropped_total",
+            "IMU samples received but not used",
+            ["reason"],
+            registry=r,
+        )
+        self.windows = Counter("ionet_windows_total", "Windows inferred", ["model"], registry=r)
+        self.poses = Counter("ionet_poses_total", "Poses computed (stream and REST)", registry=r)
+        self.poses_dropped = Counter(
+            "ionet_poses_dropped_total", "Poses dropped from a full send queue", registry=r
+        )
+        self.errors = Counter("ionet_errors_total", "Errors reported", ["code"], registry=r)
+        self.attachment_switches = Counter(
+            "ionet_attachment_switches_total",
+            "Attachment changes within a session or request",
+            registry=r,
+        )
+
+    def declare(self, models: Iterable[str], reasons: Iterable[str], codes: Iterable[str]) -> None:
+        """Create every known label child so dashboards see zeros, not absent series."""
+        for model in models:
+            for family in (self.queue_wait, self.inference, self.batch_size, self.windows):
+                family.labels(model=model)
+        for reason in reasons:
+            self.samples_dropped.labels(reason=reason)
+        for code in codes:
+            self.errors.labels(code=code)
+
+    def render(self) -> bytes:
+        return generate_latest(self.registry)

@@ -1,0 +1,1 @@
+"""The HTTP API: whole-recording trajectories, models, health and metrics."""

@@ -1,0 +1,95 @@
+"""`POST /v1/trajectory` input and computation: a whole recording through one Tracker.
+
+The Tracker is the one streaming sessions use, fed all samples at once, so a recording gives
+the same poses whether it is posted here or streamed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import ValidationError
+from starlette.requests import Request
+
+from ionet.api.errors import ApiError, Code
+from ionet.api.rest.schemas import TrajectoryRequest
+from ionet.core.readers.user import RecordingFormatError, parse_csv, samples_to_recording
+from ionet.core.registry import ModelRegistry
+from ionet.core.tracker import TrackResult, track
+
+
+@dataclass
+class Job:
+    t: np.ndarray
+    x: np.ndarray
+    attachment: str
+    initial: tuple[float, float, float]
+
+
+async def read_body(request: Request, limit: int) -> bytes:
+    """The body, refused (413) as soon as it is known to exceed `limit` bytes."""
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > limit:
+        raise ApiError(Code.TOO_LARGE, f"body of {declared} bytes; the limit is {limit}")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise ApiError(Code.TOO_LARGE, f"body over {limit} bytes")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def _code_for(err: ValidationError) -> Code:
+    first = err.errors()[0]
+    if first["type"] == "json_invalid":
+        return Code.BAD_JSON
+    field = first["loc"][0] if first["loc"] else ""
+    return {"attachment": Code.BAD_ATTACHMENT, "initial": Code.BAD_INITIAL}.get(
+        str(field), Code.BAD_SAMPLES
+    )
+
+
+def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
+    """JSON (`TrajectoryRequest`) or CSV with header t,ax,ay,az,gx,gy,gz.
+
+    A CSV body takes `attachment`, `x`, `y` and `psi` from the query string instead.
+    """
+    media = content_type.split(";")[0].strip().lower() or "application/json"
+    try:
+        if media == "application/json":
+            try:
+                req = TrajectoryRequest.model_validate_json(body)
+            except ValidationError as err:
+                e = err.errors()[0]
+                where = ".".join(str(p) for p in e["loc"]) or "body"
+                raise ApiError(_code_for(err), f"{where}: {e['msg']}") from None
+            rec = samples_to_recording(np.array(req.samples, dtype=np.float64).reshape(-1, 7))
+            return Job(rec.t, rec.imu, req.attachment, req.initial.as_tuple())
+        if media == "text/csv":
+            try:
+                text = body.decode()
+            except UnicodeDecodeError:
+                raise ApiError(Code.BAD_SAMPLES, "CSV body is not UTF-8") from None
+            rec = parse_csv(text)
+            try:
+                x, y, psi = (float(query.get(k, 0.0)) for k in ("x", "y", "psi"))
+            except ValueError:
+                raise ApiError(Code.BAD_INITIAL, "x, y and psi must be numbers") from None
+            if not np.isfinite([x, y, psi]).all():
+                raise ApiError(Code.BAD_INITIAL, "x, y and psi must be finite")
+            return Job(rec.t, rec.imu, query.get("attachment", "auto"), (x, y, psi))
+    except RecordingFormatError as err:
+        raise ApiError(Code.BAD_SAMPLES, str(err)) from None
+    raise ApiError(
+        Code.UNSUPPORTED_MEDIA_TYPE, f"content type {media!r}; send application/json or text/csv"
+    )
+
+
+def run(registry: ModelRegistry, job: Job) -> TrackResult:
+    """Poses for a whole recording (blocking: inference runs here)."""
+    try:
+        return track(registry, job.t, job.x, job.attachment, job.initial)
+    except ValueError as err:  # the only ValueError of a validated job: an unknown attachment
+        raise ApiError(Code.BAD_ATTACHMENT, str(err)) from None

@@ -1,0 +1,45 @@
+"""Typed service configuration: defaults here, overridden by `IONET_*` environment variables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything `ionet serve` can be tuned with, e.g. `IONET_BATCH_SIZE=64`."""
+
+    model_config = SettingsConfigDict(env_prefix="IONET_", frozen=True)
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    # None: IONET_MODELS if set (the registry reads it), else the shipped models/.
+    models: Path | None = None
+    # None: the manifest's default precision.
+    precision: str | None = None
+    # onnxruntime intra-op threads per model session.
+    intra_threads: int = Field(default=1, ge=1)
+
+    # B: a micro-batch closes at B windows ...
+    batch_size: int = Field(default=32, ge=1, le=128)
+    # ... or D ms after its first window was queued.
+    batch_deadline_ms: float = Field(default=5.0, ge=0.0)
+    # Messages queued per connection; beyond it the oldest pose is dropped.
+    send_queue: int = Field(default=64, ge=1)
+    # Bytes a connection may buffer in its transport and in the kernel (each) before its
+    # poses wait in the send queue, where the oldest can be dropped.
+    ws_send_buffer_bytes: int = Field(default=32768, ge=4096)
+    # Windows a session may have queued for inference before its reads pause (backpressure).
+    max_inflight_windows: int = Field(default=512, ge=1)
+    # Concurrent streams; more are refused with 1013.
+    max_sessions: int = Field(default=1000, ge=1)
+    # Largest WebSocket message [bytes]; larger ones close the stream with 1009.
+    max_frame_bytes: int = Field(default=1 << 20, ge=1024)
+    # Largest REST body [bytes] and most samples per REST request (1 h at 100 Hz); else 413.
+    max_body_bytes: int = Field(default=64 << 20, ge=1024)
+    max_rest_samples: int = Field(default=360_000, ge=1)
+    # REST trajectories parsed and computed at once (each holds a core meanwhile).
+    rest_concurrency: int = Field(default=1, ge=1)
+    log_level: str = "info"

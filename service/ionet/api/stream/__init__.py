@@ -1,0 +1,1 @@
+"""The WebSocket streaming API: wire protocol, per-device session, route."""

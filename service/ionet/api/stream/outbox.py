@@ -1,0 +1,94 @@
+"""A connection's bounded send queue: a slow client loses its oldest poses, not others' time.
+
+Control messages (ready, errors) go ahead of queued poses and are never dropped; a client that
+lets `CONTROL_LIMIT` of them pile up is not reading at all and is disconnected. Dropped poses
+are announced by a `dropped` message ahead of the next pose sent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections import deque
+from dataclasses import asdict, dataclass
+
+from ionet.api.errors import ApiError, Code
+from ionet.core.tracker import Pose
+
+# Far above what a burst of bad frames from a reading client queues (a few per frame), small
+# enough (~200 KiB of error messages) to bound a connection that never reads.
+CONTROL_LIMIT = 1024
+
+
+@dataclass(frozen=True)
+class Close:
+    """Ends the connection after sending `final`; with `drain`, only once every pose is sent."""
+
+    code: int
+    reason: str = ""
+    drain: bool = False
+    final: str | None = None
+
+
+def pose_text(pose: Pose) -> str:
+    return json.dumps({"type": "pose", **asdict(pose)})
+
+
+class Outbox:
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.dropped = 0  # poses dropped so far
+        self._control: deque[str] = deque()
+        self._poses: deque[tuple[Pose, float]] = deque()
+        self._unreported = 0
+        self._close: Close | None = None
+        self._wake = asyncio.Event()
+
+    @property
+    def closing(self) -> bool:
+        return self._close is not None
+
+    def put_control(self, message: dict[str, object]) -> None:
+        if len(self._control) >= CONTROL_LIMIT:
+            raise ApiError(Code.OVERLOADED, "client is not reading its messages")
+        self._control.append(json.dumps(message))
+        self._wake.set()
+
+    def put_poses(self, poses: list[Pose], stamp: float) -> int:
+        """Queue one frame's poses, stamped with when its strides completed; returns how many
+        older poses were dropped to stay within the bound.
+
+        The bound is `limit` poses, or the frame's own count if larger: a client sending
+        frames of many strides gets them in a burst, which is not being slow.
+        """
+        self._poses.extend((pose, stamp) for pose in poses)
+        dropped = max(0, len(self._poses) - max(self.limit, len(poses)))
+        for _ in range(dropped):
+            self._poses.popleft()
+        self.dropped += dropped
+        self._unreported += dropped
+        self._wake.set()
+        return dropped
+
+    def close(self, close: Close) -> None:
+        if self._close is None or not close.drain:  # an immediate close overrides a draining one
+            self._close = close
+        self._wake.set()
+
+    async def get(self) -> str | tuple[str, float] | Close:
+        """Next item to send: control text, (pose text, stride stamp), or the Close."""
+        while True:
+            if self._control:
+                return self._control.popleft()
+            if self._close is not None and not self._close.drain:
+                return self._close
+            if self._unreported:
+                count, self._unreported = self._unreported, 0
+                return json.dumps({"type": "dropped", "poses": count, "total": self.dropped})
+            if self._poses:
+                pose, stamp = self._poses.popleft()
+                return pose_text(pose), stamp
+            if self._close is not None:
+                return self._close
+            self._wake.clear()
+            await self._wake.wait()

@@ -1,0 +1,1 @@
+"""Scoring odometry methods on recordings: per-sequence records, tables, JSON and plots."""

@@ -1,0 +1,124 @@
+"""`ionet evaluate`: score odometry methods on recordings and print side-by-side tables."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ionet.core.baselines import method_names
+from ionet.core.ionet_method import ATTACHMENT_MODES
+from ionet.core.readers import find_recordings
+from ionet.core.recording import ATTACHMENTS, Recording
+from ionet.core.registry import PRECISIONS
+from ionet.core.split import SPLITS, select
+from ionet.core.synthetic import synthesize
+from ionet.evaluation.plots import write_plots
+from ionet.evaluation.report import aggregate_table, sequence_table, write_json
+from ionet.evaluation.runner import prepare, run_all
+
+DEFAULT_DATA = Path("../shared/datasets")
+DEFAULT_METHODS = "ionet,pdr,sins,still"
+SYNTHETIC_S = 120.0
+
+
+def parse_methods(text: str) -> list[str]:
+    """'pdr,still' -> ['pdr', 'still'], every name checked against the registry."""
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    unknown = [m for m in names if m not in method_names()]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown method(s) {unknown or text!r}; choose from {','.join(method_names())}"
+        )
+    return list(dict.fromkeys(names))
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "evaluate",
+        help="score odometry methods against ground truth",
+        description=__doc__ + " Metrics: docs/metrics.md; baselines: docs/baselines.md.",
+    )
+    p.add_argument(
+        "--method",
+        type=parse_methods,
+        default=parse_methods(DEFAULT_METHODS),
+        help=f"comma-separated, of {','.join(method_names())} (default {DEFAULT_METHODS})",
+    )
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=DEFAULT_DATA,
+        help="dataset folder, one recording, or a CSV/JSON file (default %(default)s; "
+        "if it does not exist, a synthetic walk per attachment is used)",
+    )
+    p.add_argument(
+        "--split",
+        choices=SPLITS,
+        default=None,
+        help="split of service/ionet/data/split.json; 'all' takes every recording "
+        "found (default: test, or all when --data holds a single recording)",
+    )
+    p.add_argument(
+        "--attachment",
+        choices=ATTACHMENT_MODES,
+        default="auto",
+        help="ionet: let the classifier pick each window's model (auto), or use the "
+        "recording's labelled attachment (true)",
+    )
+    p.add_argument(
+        "--precision",
+        choices=PRECISIONS,
+        default=None,
+        help="ionet: model precision (default: the manifest's default)",
+    )
+    p.add_argument("--json", type=Path, help="write the per-sequence records here")
+    p.add_argument("--plots", type=Path, help="write PNG tracks and error CDFs into this folder")
+    p.set_defaults(run=run)
+
+
+def load(data: Path, split: str | None) -> tuple[list[Recording], str, bool]:
+    """The recordings to score, a line saying where they came from, and whether synthetic."""
+    if not data.exists():
+        recs = [synthesize(a, SYNTHETIC_S, seed=0) for a in ATTACHMENTS]
+        return (
+            recs,
+            f"NOTE: {data} does not exist, so these are SYNTHETIC recordings "
+            f"({len(recs)} x {SYNTHETIC_S:.0f} s, one per attachment), not real data",
+            True,
+        )
+    found = find_recordings(data)
+    chosen = split or ("all" if len(found) == 1 else "test")
+    origin = f"data: {data} (split {chosen}, {len(found)} recordings found)"
+    return select(found, chosen), origin, False
+
+
+def run(args: argparse.Namespace) -> int:
+    recordings, origin, synthetic = load(args.data, args.split)
+    print(origin)
+    no_gt = [r.name for r in recordings if r.gt is None]
+    if no_gt:
+        print(f"skipped, no ground truth to score against: {', '.join(no_gt)}", file=sys.stderr)
+    recordings = prepare([r for r in recordings if r.gt is not None])
+    if not recordings:
+        print("nothing to evaluate: no recording with ground truth selected", file=sys.stderr)
+        return 1
+    options = {"ionet": {"attachment": args.attachment, "precision": args.precision}}
+    runs = run_all(args.method, recordings, options=options)
+    records = [r.record for r in runs]
+    print(
+        f"\n{len(recordings)} sequences, methods {', '.join(args.method)} "
+        "(errors in m, end_pct in % of path; '-' = undefined, see docs/metrics.md)\n"
+    )
+    print(sequence_table(records))
+    for key in ("attachment", "source"):
+        print(f"\nper {key}:\n{aggregate_table(records, key)}")
+    if args.json:
+        write_json(args.json, records)
+        print(f"\nwrote {len(records)} records to {args.json}")
+    if args.plots:
+        files = write_plots(args.plots, runs)
+        print(f"wrote {len(files)} plots under {args.plots}")
+    if synthetic:  # repeated last: the tables above must not be mistaken for real results
+        print(f"\n{origin}")
+    return 0

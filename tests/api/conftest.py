@@ -1,0 +1,214 @@
+"""A real `ionet serve` process on a free port, shared by the API tests, and stream helpers."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+from prometheus_client.parser import text_string_to_metric_families
+from websockets.asyncio.client import connect as ws_connect
+from websockets.exceptions import ConnectionClosed
+
+from ionet.core.synthetic import synthesize
+from ionet_client import connect
+
+ROOT = Path(__file__).resolve().parents[2]
+# Small limits so that every limit is cheap to hit; a 20 ms deadline makes batches across
+# devices dependable on a loaded 2-core machine.
+SERVER_ENV = {
+    "IONET_BATCH_SIZE": "8",
+    "IONET_BATCH_DEADLINE_MS": "20",
+    "IONET_SEND_QUEUE": "8",
+    "IONET_WS_SEND_BUFFER_BYTES": "8192",
+    "IONET_MAX_FRAME_BYTES": "65536",
+    "IONET_MAX_BODY_BYTES": "4000000",
+    "IONET_MAX_REST_SAMPLES": "20000",
+    "IONET_LOG_LEVEL": "warning",
+}
+
+
+def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for child processes: the source tree first, as pytest's `pythonpath`."""
+    path = os.pathsep.join([str(ROOT / "service"), str(ROOT / "clients")])
+    old = os.environ.get("PYTHONPATH")
+    return {
+        **os.environ,
+        "PYTHONPATH": f"{path}{os.pathsep}{old}" if old else path,
+        **(extra or {}),
+    }
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Server:
+    http: str
+    ws: str
+    log: Path
+
+    def get(self, path: str) -> httpx.Response:
+        return httpx.get(self.http + path, timeout=10.0, trust_env=False)
+
+    def post(self, path: str, **kwargs: Any) -> httpx.Response:
+        return httpx.post(self.http + path, timeout=60.0, trust_env=False, **kwargs)
+
+    def metrics(self) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+        """Every sample of /metrics keyed by (name, sorted labels)."""
+        out = {}
+        for family in text_string_to_metric_families(self.get("/metrics").text):
+            for s in family.samples:
+                out[(s.name, tuple(sorted(s.labels.items())))] = s.value
+        return out
+
+    def metric(self, name: str, **labels: str) -> float:
+        return self.metrics().get((name, tuple(sorted(labels.items()))), 0.0)
+
+
+def tiny_receive_buffer(server: Server) -> socket.socket:
+    """A socket connected to `server` that buffers only a few KiB it has not read.
+
+    The size must be set before connecting: it bounds the TCP window offered in the SYN.
+    """
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    host, port = server.http.removeprefix("http://").split(":")
+    sock.connect((host, int(port)))
+    return sock
+
+
+@contextlib.contextmanager
+def serve(
+    log: Path, *args: str, ready: str = "/readyz", env: dict[str, str] | None = None
+) -> Iterator[Server]:
+    """`ionet serve ARGS` on a free port until `ready` answers 200; stopped with SIGTERM."""
+    port = free_port()
+    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
+    with log.open("wb") as fh:
+        proc = subprocess.Popen(
+            [*cmd, *args],
+            cwd=ROOT,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            env=child_env({**SERVER_ENV, **(env or {})}),
+        )
+    srv = Server(f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}", log)
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            assert proc.poll() is None, f"ionet serve exited:\n{log.read_text()}"
+            assert time.monotonic() < deadline, f"not ready after 90 s:\n{log.read_text()}"
+            try:
+                if srv.get(ready).status_code == 200:
+                    break
+                if ready == "/readyz" and srv.get("/healthz").status_code != 200:
+                    raise AssertionError(f"ionet serve failed to start:\n{log.read_text()}")
+            except httpx.TransportError:
+                pass
+            time.sleep(0.2)
+        yield srv
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    # uvicorn re-raises SIGTERM after its graceful shutdown, hence -15 rather than 0.
+    assert proc.returncode in (0, -15), f"ionet serve exited {proc.returncode}"
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    with serve(tmp_path_factory.mktemp("server") / "ionet.log") as srv:
+        yield srv
+    assert "Traceback" not in srv.log.read_text(), srv.log.read_text()
+
+
+@pytest.fixture(scope="session")
+def models(server: Server) -> list[dict[str, str]]:
+    """Attachment -> model, as the service announces them (from a `ready` message)."""
+
+    async def ask() -> list[dict[str, str]]:
+        client = await connect(server.ws, "models-probe")
+        await client.close()
+        return list(client.ready["models"])
+
+    return asyncio.run(ask())
+
+
+def walk(attachment: str = "handheld", seconds: float = 10.0, seed: int = 0) -> np.ndarray:
+    """Rows [t, ax..gz] of a synthetic walk on an exact 100 Hz grid."""
+    rec = synthesize(attachment, seconds, seed)
+    return np.column_stack([rec.t, rec.imu])
+
+
+@dataclass
+class Streamed:
+    poses: list[dict[str, Any]] = field(default_factory=list)
+    errors: list[dict[str, Any]] = field(default_factory=list)
+    dropped: list[dict[str, Any]] = field(default_factory=list)
+    end: dict[str, Any] = field(default_factory=dict)
+
+
+async def stream(
+    server: Server,
+    samples: np.ndarray,
+    device_id: str = "dev",
+    attachment: str = "auto",
+    binary: bool = False,
+    frames: list[int] | None = None,
+) -> Streamed:
+    """Stream `samples` (frames of 10, or the given sizes) as fast as possible; collect all."""
+    client = await connect(server.ws, device_id, attachment=attachment, binary=binary)
+    got = Streamed()
+
+    async def receive() -> None:
+        async for msg in client:
+            kind = msg["type"]
+            if kind == "pose":
+                got.poses.append(msg)
+            elif kind == "error":
+                got.errors.append(msg)
+            elif kind == "dropped":
+                got.dropped.append(msg)
+            elif kind == "end":
+                got.end = msg
+
+    reader = asyncio.create_task(receive())
+    bounds = np.cumsum([0, *(frames or [10] * (-(-len(samples) // 10)))])
+    for lo, hi in itertools.pairwise(bounds):
+        await client.send(samples[lo:hi])
+    await client.end()
+    await asyncio.wait_for(reader, 60)
+    return got
+
+
+async def closing(url: str, *sent: str | bytes) -> tuple[list[dict], int, str]:
+    """Messages received until the server closes, and the close code and reason."""
+    async with ws_connect(url, max_size=None) as ws:
+        for raw in sent:
+            await ws.send(raw)
+        got = []
+        with pytest.raises(ConnectionClosed):
+            while True:
+                got.append(json.loads(await ws.recv()))
+        assert ws.close_code is not None
+        return got, ws.close_code, ws.close_reason or ""

@@ -1,0 +1,116 @@
+"""Health, readiness, the manifest, metrics and the OpenAPI document of a real server."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from test_stream_errors import closing
+
+from conftest import Server, serve
+from ionet.api.drops import DROP_REASONS
+from ionet.api.errors import Code
+from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
+from ionet_client import connect
+
+METRICS = {
+    "ionet_pose_latency_seconds": "histogram",
+    "ionet_queue_wait_seconds": "histogram",
+    "ionet_inference_seconds": "histogram",
+    "ionet_batch_size": "histogram",
+    "ionet_sessions": "gauge",
+    "ionet_samples_total": "counter",
+    "ionet_samples_dropped_total": "counter",
+    "ionet_windows_total": "counter",
+    "ionet_poses_total": "counter",
+    "ionet_poses_dropped_total": "counter",
+    "ionet_errors_total": "counter",
+    "ionet_attachment_switches_total": "counter",
+}
+
+
+def test_health_and_readiness(server: Server) -> None:
+    assert server.get("/healthz").json() == {"status": "ok"}
+    assert server.get("/readyz").json() == {"status": "ready"}
+
+
+def test_models_is_the_shipped_manifest(server: Server) -> None:
+    r = server.get("/v1/models")
+    assert r.status_code == 200
+    assert r.json() == json.loads((DEFAULT_MODELS_DIR / MANIFEST).read_text())
+
+
+def test_metrics_exposes_the_dashboard_names(server: Server) -> None:
+    r = server.get("/metrics")
+    assert r.headers["content-type"].startswith("text/plain")
+    types = {
+        line.split()[2]: line.split()[3]
+        for line in r.text.splitlines()
+        if line.startswith("# TYPE ionet_")
+    }
+    assert types == METRICS
+    labels = server.metrics()
+    buckets = sorted(
+        float(dict(lbl)["le"]) for (name, lbl) in labels if name == "ionet_batch_size_bucket"
+    )
+    assert {1, 2, 4, 8, 16, 32, 64, 128} <= set(buckets)
+    # Every reason and code exists from the start, so dashboards show zeros, not gaps.
+    reasons = {dict(lbl)["reason"] for (name, lbl) in labels if name.startswith("ionet_samples_d")}
+    assert reasons == set(DROP_REASONS)
+    codes = {dict(lbl)["code"] for (name, lbl) in labels if name == "ionet_errors_total"}
+    assert codes == {c.value for c in Code}
+    assert not any("device" in dict(lbl) for (_, lbl) in labels)
+
+
+@pytest.mark.skipif(shutil.which("promtool") is None, reason="promtool not installed")
+def test_metrics_pass_promtool(server: Server) -> None:
+    check = subprocess.run(
+        ["promtool", "check", "metrics"], input=server.get("/metrics").text,
+        capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    assert check.returncode == 0, check.stdout + check.stderr
+
+
+def test_openapi_documents_trajectory_bodies(server: Server) -> None:
+    spec = server.get("/openapi.json").json()
+    op = spec["paths"]["/v1/trajectory"]["post"]
+    content = op["requestBody"]["content"]
+    assert set(content) == {"application/json", "text/csv"}
+    schema = content["application/json"]["schema"]
+    assert "$defs" not in json.dumps(schema)
+    assert set(schema["properties"]) == {"samples", "attachment", "initial"}
+    assert {"200", "400", "413", "415", "422", "503"} <= set(op["responses"])
+
+
+def test_models_failing_to_load_make_the_server_unhealthy(tmp_path: Path) -> None:
+    with serve(tmp_path / "ionet.log", "--models", str(tmp_path), ready="/openapi.json") as srv:
+        deadline = time.monotonic() + 30
+        while (health := srv.get("/healthz")).status_code == 200:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        assert health.status_code == 503
+        assert health.json()["status"] == "failed" and str(tmp_path) in health.json()["message"]
+        assert srv.get("/readyz").json() == {"status": "failed"}
+        r = srv.post("/v1/trajectory", json={"samples": [[0, 0, 0, 9.8, 0, 0, 0]]})
+        assert r.status_code == 503 and r.json()["code"] == "not_ready"
+        got, code, _ = asyncio.run(closing(f"{srv.ws}/v1/stream?device_id=early"))
+        assert [m["code"] for m in got] == ["not_ready"] and code == 1013
+
+
+def test_streams_beyond_the_maximum_are_refused_1013(tmp_path: Path) -> None:
+    async def go(srv: Server) -> tuple[list[dict], int]:
+        first = await connect(srv.ws, "first")
+        got, code, _ = await closing(f"{srv.ws}/v1/stream?device_id=second")
+        again = await connect(srv.ws, "first")  # the same device reconnecting is let in
+        await again.close()
+        await first.close()
+        return got, code
+
+    with serve(tmp_path / "ionet.log", env={"IONET_MAX_SESSIONS": "1"}) as srv:
+        got, code = asyncio.run(go(srv))
+    assert [m["code"] for m in got] == ["overloaded"] and code == 1013

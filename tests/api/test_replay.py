@@ -1,0 +1,36 @@
+"""`ionet replay` against the real server: a user CSV in, one CSV row per pose out."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, Server, child_env, walk
+
+
+@pytest.mark.parametrize("binary", [False, True], ids=["json", "binary"])
+def test_replay_writes_the_rest_poses(server: Server, tmp_path: Path, binary: bool) -> None:
+    rows = walk("handheld", 5.0, seed=8)
+    rows[:, 1:] = rows[:, 1:].astype(np.float32)  # so binary frames carry the same values
+    data = tmp_path / "walk.csv"
+    np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
+    out = tmp_path / "poses.csv"
+    cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", server.ws, "--data", str(data),
+           "--out", str(out), "--frame", "7", *(["--binary"] if binary else [])]  # fmt: skip
+    done = subprocess.run(
+        cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env=child_env()
+    )
+    assert done.returncode == 0, done.stderr
+    assert "user/walk: 50 poses, 0 dropped" in done.stderr
+    with out.open() as f:
+        got = list(csv.DictReader(f))
+    rest = server.post("/v1/trajectory", json={"samples": rows.tolist()}).json()["poses"]
+    assert [r["recording"] for r in got] == ["user/walk"] * 50
+    assert [{k: float(r[k]) for k in "txy"} for r in got] == [
+        {k: p[k] for k in "txy"} for p in rest
+    ]

@@ -1,0 +1,170 @@
+"""Every bad input on a stream: recoverable ones are reported, counted and survived;
+the others close the connection with their documented code."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Callable
+from urllib.parse import urlencode
+
+import numpy as np
+import pytest
+from websockets.asyncio.client import connect as ws_connect
+from websockets.exceptions import ConnectionClosed
+
+from conftest import SERVER_ENV, Server, closing, tiny_receive_buffer, walk
+from ionet.api.stream.outbox import CONTROL_LIMIT
+from ionet_client import connect
+from ionet_client.wire import binary_frame, json_frame
+
+SAMPLES = walk("handheld", 4.0, seed=9)  # 401 samples: 40 strides
+
+
+def frame(k: int) -> np.ndarray:
+    return SAMPLES[10 * k : 10 * k + 10]
+
+
+def with_nan(k: int) -> np.ndarray:
+    rows = frame(k).copy()
+    rows[3, 2] = np.nan
+    return rows
+
+
+# name -> (the bad message, given the next seq; its error code; samples dropped and their
+# reason; whether it used up that seq; whether it stands for frame 20 rather than adding to it)
+CASES: dict[str, tuple[Callable[[int], str | bytes], str, int, str, bool, bool]] = {
+    "bad_json": (lambda s: "{not json", "bad_json", 0, "malformed", False, False),
+    "bad_frame": (lambda s: json.dumps({"type": "imu", "seq": s, "samples": [[1, 2]] * 4}),
+                  "bad_frame", 4, "malformed", True, False),
+    "bad_binary_header": (lambda s: binary_frame(s, frame(20))[:-3], "bad_frame", 10,
+                          "malformed", True, False),
+    "unknown_type": (lambda s: '{"type": "teleport"}', "unknown_type", 0, "malformed", False,
+                     False),
+    "bad_attachment": (lambda s: '{"type": "attachment", "value": "car"}', "bad_attachment", 0,
+                       "malformed", False, False),
+    "time_backwards": (lambda s: json_frame(s, frame(5)), "time_backwards", 10, "out_of_order",
+                       True, False),
+    "duplicate_time": (lambda s: json_frame(s, frame(19)[-1:]), "duplicate_time", 1,
+                       "duplicate", True, False),
+    "non_finite": (lambda s: json_frame(s, with_nan(20)), "non_finite", 1, "non_finite", True,
+                   True),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_recoverable_error(server: Server, case: str) -> None:
+    make, code, dropped, reason, uses_seq, replaces = CASES[case]
+    errors_before = server.metric("ionet_errors_total", code=code)
+    dropped_before = server.metric("ionet_samples_dropped_total", reason=reason)
+
+    async def go() -> list[dict]:
+        client = await connect(server.ws, f"err-{case}", attachment="handheld")
+        for k in range(20):
+            await client.send(frame(k))
+        await client.ws.send(make(client.seq))
+        client.seq += uses_seq
+        for k in range(21 if replaces else 20, 41):
+            await client.send(frame(k))
+        await client.end()
+        return [m async for m in client]
+
+    msgs = asyncio.run(go())
+    errors = [m for m in msgs if m["type"] == "error"]
+    assert [e["code"] for e in errors] == [code], errors
+    assert errors[0]["message"]
+    assert msgs[-1]["type"] == "end"  # the session survived to a normal end
+    assert sum(m["type"] == "pose" for m in msgs) == 40
+    assert msgs[-1]["dropped_poses"] == 0
+    assert server.metric("ionet_errors_total", code=code) == errors_before + 1
+    after = server.metric("ionet_samples_dropped_total", reason=reason)
+    assert after == dropped_before + dropped
+
+
+def test_seq_gap_is_reported_and_the_samples_used(server: Server) -> None:
+    async def go() -> list[dict]:
+        client = await connect(server.ws, "gap", attachment="handheld")
+        for k in range(41):
+            if k == 20:
+                client.seq += 3  # three frames lost in transit
+            await client.send(frame(k))
+        await client.end()
+        return [m async for m in client]
+
+    msgs = asyncio.run(go())
+    errors = [m for m in msgs if m["type"] == "error"]
+    assert [(e["code"], e["message"]) for e in errors] == [("seq_gap", "expected seq 20, got 23")]
+    assert sum(m["type"] == "pose" for m in msgs) == 40
+
+
+HELLO = json.dumps({"type": "hello", "attachment": "handheld"})
+
+
+@pytest.mark.parametrize("device", ["", "has space", "x" * 65, "a/b", "ü"])
+def test_bad_device_id_closes_1008(server: Server, device: str) -> None:
+    query = urlencode({"device_id": device})
+    got, code, reason = asyncio.run(closing(f"{server.ws}/v1/stream?{query}"))
+    assert [m["code"] for m in got] == ["bad_device_id"] and code == 1008 and reason
+
+
+def test_hello_after_start_closes_1008(server: Server) -> None:
+    url = f"{server.ws}/v1/stream?device_id=twice"
+    got, code, _ = asyncio.run(closing(url, HELLO, json_frame(0, frame(0)), HELLO))
+    assert [m["type"] for m in got] == ["ready", "error"]
+    assert got[1]["code"] == "hello_after_start" and code == 1008
+
+
+@pytest.mark.parametrize(
+    "hello", ['{"type": "hello", "attachment": "car"}', '{"type": "hello", "initial": {"x": "1"}}']
+)
+def test_bad_hello_closes_1003(server: Server, hello: str) -> None:
+    got, code, _ = asyncio.run(closing(f"{server.ws}/v1/stream?device_id=badhello", hello))
+    assert [m["code"] for m in got] == ["bad_hello"] and code == 1003
+
+
+def test_frame_too_big_closes_1009(server: Server) -> None:
+    limit = int(SERVER_ENV["IONET_MAX_FRAME_BYTES"])
+    rows = np.tile(frame(0), (limit // (32 * 10) + 1, 1))
+    big = binary_frame(1, rows)
+    assert limit < len(big) < 2 * limit
+    url = f"{server.ws}/v1/stream?device_id=big"
+    got, code, _ = asyncio.run(closing(url, HELLO, json_frame(0, frame(0)), big))
+    assert [m["type"] for m in got] == ["ready", "error"]
+    assert got[1]["code"] == "frame_too_big" and code == 1009
+
+
+def test_a_newer_connection_replaces_an_older_one(server: Server) -> None:
+    async def go() -> tuple[list[dict], int | None, dict]:
+        old = await connect(server.ws, "same-phone")
+        new = await connect(server.ws, "same-phone")
+        got = []
+        with pytest.raises(ConnectionClosed):
+            async for m in old:
+                got.append(m)
+        await new.send(frame(0))
+        await new.send(frame(1))
+        pose = await new.recv()
+        await new.close()
+        return got, old.ws.close_code, pose
+
+    got, code, pose = asyncio.run(go())
+    assert [m["code"] for m in got] == ["replaced"] and code == 1008
+    assert pose["type"] == "pose"
+
+
+def test_a_client_that_never_reads_is_closed_1008(server: Server) -> None:
+    async def go() -> tuple[list[dict], int | None]:
+        sock = tiny_receive_buffer(server)
+        async with ws_connect(f"{server.ws}/v1/stream?device_id=deaf", sock=sock,
+                              max_queue=1) as ws:  # fmt: skip
+            for _ in range(CONTROL_LIMIT + 2000):  # each answered by a bad_json error
+                await ws.send("{")
+            got = []
+            with pytest.raises(ConnectionClosed):
+                while True:
+                    got.append(json.loads(await ws.recv()))
+            return got, ws.close_code
+
+    got, code = asyncio.run(go())
+    assert code == 1008 and got[-1]["code"] == "overloaded"
+    assert {m["code"] for m in got[1:-1]} == {"bad_json"} and got[0]["type"] == "ready"
