@@ -11,7 +11,10 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, stream, walk
+from ionet.core.ionet_method import ionet
 from ionet.core.readers import load_recording
+from ionet.core.readers.user import samples_to_recording
+from ionet.evaluation.runner import prepare
 from ionet_client import connect
 
 
@@ -107,3 +110,15 @@ def test_initial_pose_and_override(server: Server, models: list) -> None:
     assert {p["attachment"] for p in poses[30:]} == {second}
     assert [e["code"] for e in errors] == ["bad_attachment"]
     assert server.metric("ionet_attachment_switches_total") == before + 1
+
+
+def test_rest_equals_ionet_evaluate(server: Server, real_samples: np.ndarray) -> None:
+    """`ionet evaluate --method ionet` scores exactly the poses the service returns."""
+    rec = samples_to_recording(real_samples, name="parity")
+    (grid,) = prepare([rec])  # what `ionet evaluate` does before running a method
+    evaluated = ionet(grid)
+    rest = server.post("/v1/trajectory", json={"samples": real_samples.tolist()}).json()
+    r = np.array([[p["t"], p["x"], p["y"]] for p in rest["poses"]])
+    e = np.column_stack([evaluated.t, evaluated.xy])
+    assert r.shape == e.shape
+    assert float(np.abs(r - e).max()) <= 1e-6
