@@ -4,26 +4,34 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 DATA ?= ../shared/datasets
 
-.PHONY: run test lint evaluate train bench clean
+.PHONY: run test lint evaluate bench clean
 
-$(BIN)/.installed: pyproject.toml
+# The service needs only the runtime dependencies (no torch); tests add dev and train extras.
+$(BIN)/.runtime: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q -U pip
+	$(BIN)/pip install -q -e .
+	touch $@
+
+$(BIN)/.dev: $(BIN)/.runtime
 	$(BIN)/pip install -q -e '.[dev,train]'
 	touch $@
 
-run: $(BIN)/.installed
+run: $(BIN)/.runtime
 	$(BIN)/ionet serve
 
-test: $(BIN)/.installed lint
+test: lint
 	$(BIN)/pytest -q
 
-lint: $(BIN)/.installed
+lint: $(BIN)/.dev
 	$(BIN)/ruff check service clients tests benchmarks
 	$(BIN)/ruff format --check service clients tests benchmarks
 
-evaluate: $(BIN)/.installed
-	$(BIN)/ionet evaluate --method pdr --data $(DATA) --split test
+evaluate: $(BIN)/.runtime
+	$(BIN)/ionet evaluate --method ionet,pdr,sins,still --data $(DATA) --split test
+
+bench: $(BIN)/.dev
+	$(BIN)/python -m benchmarks.stream_load
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache
