@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.resample import (
     MAX_GAP_S,

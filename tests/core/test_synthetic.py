@@ -6,9 +6,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.lib.stride_tricks import sliding_window_view
+
 from ionet.core.recording import ATTACHMENTS, GRAVITY
 from ionet.core.synthetic import REST_S, synthesize, trajectory
-from numpy.lib.stride_tricks import sliding_window_view
 
 G = np.array([0.0, 0.0, GRAVITY])
 

@@ -1,0 +1,111 @@
+"""`ionet train`: fit one odometry model (or the attachment classifier) into a run folder."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from ionet.core.features import FRAMES, HEADINGS
+from ionet.core.recording import ATTACHMENTS
+from ionet.training.data import JOINT, LABEL_KINDS, SOURCES
+
+DEFAULT_DATA = Path("../shared/datasets")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train",
+        help="train an IONet model or the attachment classifier",
+        description="Train on the train split; early stopping on the val split only.",
+    )
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="datasets root")
+    p.add_argument("--out", type=Path, required=True, help="run folder (checkpoint, summary)")
+    p.add_argument(
+        "--classifier",
+        action="store_true",
+        help="train the attachment classifier instead of an odometry model",
+    )
+    p.add_argument("--attachment", choices=[*ATTACHMENTS, JOINT], default="handheld")
+    p.add_argument(
+        "--sources",
+        default=",".join(SOURCES),
+        help=f"comma-separated datasets to use, of {SOURCES}",
+    )
+    p.add_argument("--frame", choices=FRAMES, default="gravity")
+    p.add_argument("--heading", choices=HEADINGS, default="gyro")
+    p.add_argument("--labels", choices=LABEL_KINDS, default="smoothed")
+    p.add_argument(
+        "--augment",
+        default="none",
+        help="comma-separated of rotation,bias,scale,jitter; 'all' or 'none'",
+    )
+    p.add_argument(
+        "--offset",
+        type=int,
+        default=0,
+        help="label stride ends this many samples before the window end (0: last)",
+    )
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--patience", type=int, default=4)
+    p.add_argument("--max-minutes", type=float, default=30.0, help="stop after this long")
+    p.add_argument("--batch", type=int, default=128)
+    p.add_argument(
+        "--train-stride",
+        type=int,
+        default=30,
+        help="samples between training windows per epoch (random phase)",
+    )
+    p.add_argument("--lr", type=float, default=1.5e-3)
+    p.add_argument("--kappa", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--no-progress", action="store_true", help="no tqdm bar (logs only)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    sources = tuple(s for s in args.sources.split(",") if s)
+    unknown = set(sources) - set(SOURCES)
+    if unknown:
+        raise SystemExit(f"unknown sources {sorted(unknown)}; of {SOURCES}")
+    if args.classifier:
+        from ionet.training.classifier import ClassifierConfig, fit_classifier
+
+        fit_classifier(
+            ClassifierConfig(sources=sources, seed=args.seed, threads=args.threads),
+            args.data,
+            args.out,
+        )
+        return 0
+    from ionet.training.train import TrainConfig, fit
+
+    cfg = TrainConfig(
+        attachment=args.attachment,
+        sources=sources,
+        frame=args.frame,
+        heading=args.heading,
+        labels=args.labels,
+        augment=args.augment,
+        offset=args.offset,
+        epochs=args.epochs,
+        patience=args.patience,
+        max_minutes=args.max_minutes,
+        batch=args.batch,
+        train_stride=args.train_stride,
+        lr=args.lr,
+        kappa=args.kappa,
+        seed=args.seed,
+        threads=args.threads,
+    )
+    summary = fit(cfg, args.data, args.out, progress=not args.no_progress)
+    val = summary["val"]
+    logging.info(
+        "best epoch %d: val ATE %.2f m, RPE10 %.2f m; %.0f s",
+        summary["best_epoch"],
+        val["ate"],
+        val["rpe10"],
+        summary["train_seconds"],
+    )
+    return 0

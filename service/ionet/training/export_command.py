@@ -1,0 +1,394 @@
+"""`ionet export`: trained runs -> models/ (ONNX fp32 + int8, classifier, manifest.json).
+
+Per odometry run: export, torch/onnxruntime parity, int8 quantisation (checked for the fused
+quantised LSTM), val and test metrics at both precisions through the serving code path
+(`core.registry`). Then batch invariance per precision, the default model per attachment
+(lowest val ATE unless named), the default precision, and a final load of the result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import logging
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ionet.core.features import FeatureSpec
+from ionet.core.integrate import integrate
+from ionet.core.recording import ATTACHMENTS
+from ionet.core.registry import (
+    MANIFEST,
+    AttachmentClassifier,
+    ModelRegistry,
+    OdometryModel,
+    open_session,
+    sha256_of,
+)
+from ionet.training.data import JOINT, SOURCES, Track, all_windows, load_tracks
+from ionet.training.evaluate import evaluate, summarise
+
+log = logging.getLogger("ionet.export")
+DEFAULT_DATA = Path("../shared/datasets")
+INT8_ATE_TOLERANCE = 0.03  # int8 may be the default only within 3 % of fp32's val ATE
+LICENCES = {
+    "oxiod": "OxIOD: research use; no licence is stated by the source repositories and none "
+    "was found for OxIOD. Cite Chen et al., arXiv:1809.07491 (2018). Do not "
+    "redistribute the data.",
+    "advio": "ADVIO: CC BY-NC 4.0 (non-commercial use, attribution: Cortes, Solin, Rahtu, "
+    "Kannala, ECCV 2018).",
+    "ridi": "RIDI (third-party 100 Hz copy): no licence found; research use only. Cite Yan, "
+    "Shan, Furukawa, ECCV 2018.",
+}
+OUTPUT_SEMANTICS = (
+    "dl [m]: horizontal distance travelled over the label stride, signed along the heading; "
+    "dpsi [rad]: change of heading psi (counter-clockwise from +x) over that stride. "
+    "Integrate with core.integrate: psi += dpsi; x += dl cos psi; y += dl sin psi."
+)
+
+
+def file_entry(path: Path) -> dict[str, Any]:
+    return {"file": path.name, "sha256": sha256_of(path), "bytes": path.stat().st_size}
+
+
+def parse_model_arg(text: str) -> tuple[Path, str]:
+    """DIR or DIR:NAME (NAME defaults to the folder's name)."""
+    folder, _, name = text.partition(":")
+    return Path(folder), name or Path(folder).name
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("export", help="export trained runs into models/")
+    p.add_argument(
+        "--model",
+        action="append",
+        required=True,
+        metavar="RUN[:NAME]",
+        help="an `ionet train` run folder, optionally renamed; repeatable",
+    )
+    p.add_argument(
+        "--reference",
+        action="append",
+        default=[],
+        metavar="RUN[:NAME]",
+        help="a run shipped for comparison only (int8 file only, never a default); repeatable",
+    )
+    p.add_argument("--classifier", type=Path, help="the `ionet train --classifier` folder")
+    p.add_argument("--out", type=Path, default=Path("models"))
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    p.add_argument(
+        "--default",
+        action="append",
+        default=[],
+        metavar="ATTACHMENT=NAME",
+        help="force a default model (otherwise: lowest val ATE per attachment)",
+    )
+    p.add_argument("--fallback", help="model for attachments without their own (joint)")
+    p.add_argument("--precision", choices=["auto", "fp32", "int8"], default="auto")
+    p.add_argument("--eval", default="val,test", help="splits to score through onnxruntime")
+    p.set_defaults(run=run)
+
+
+def export_run(run_dir: Path, name: str, out: Path) -> tuple[dict[str, Any], Any]:
+    """Export one run's fp32 + int8 files; the manifest entry without metrics yet."""
+    from ionet.training.export import export_odometry, parity, quantize_int8
+    from ionet.training.train import load_checkpoint
+
+    net, summary = load_checkpoint(run_dir)
+    spec = FeatureSpec.from_dict(summary["spec"])
+    fp32, int8 = out / f"{name}.fp32.onnx", out / f"{name}.int8.onnx"
+    export_odometry(net, fp32, spec.window, len(spec.feature_order))
+    quantize_int8(fp32, int8, expected_lstms=summary["config"]["layers"])
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(64, spec.window, len(spec.feature_order))).astype(np.float32)
+    cfg = summary["config"]
+    entry = {
+        "name": name,
+        "attachment": cfg["attachment"],
+        "formulation": {k: cfg[k] for k in ("frame", "heading", "labels", "sources", "augment")},
+        "files": {"fp32": file_entry(fp32), "int8": file_entry(int8)},
+        "input": {
+            **spec.to_dict(),
+            "tensor": "x",
+            "shape": ["batch", spec.window, 6],
+            "layout": "raw wire-convention samples on the 100 Hz grid; frame and "
+            "normalisation are applied by core.features.model_input",
+        },
+        "output": {
+            "tensor": "y",
+            "shape": ["batch", 2],
+            "semantics": OUTPUT_SEMANTICS,
+            "offset": spec.offset,
+            "label_interval": f"the {spec.stride} samples ending {spec.offset} samples "
+            "before the window's last sample",
+            "heading": spec.heading,
+            "decode": "core.features.decode",
+        },
+        "training": {
+            "run": run_dir.name,
+            "config": cfg,
+            "split_file": "service/ionet/data/split.json",
+            "train_tracks": summary["train_tracks"],
+            "val_tracks": summary["val_tracks"],
+            "windows_per_epoch": summary["windows_per_epoch"],
+            "epochs_run": len(summary["history"]),
+            "best_epoch": summary["best_epoch"],
+            "train_seconds": round(summary["train_seconds"], 1),
+            "seconds_per_epoch": round(summary["seconds_per_epoch"], 1),
+            "hardware": f"{platform.processor() or platform.machine()}, {cfg['threads']} "
+            "torch threads (CPU)",
+            "torch": summary["torch"],
+            "history": summary["history"],
+        },
+        "checks": {
+            "parity_torch_vs_onnxruntime_fp32_max_abs": parity(net, fp32, x),
+            "int8_quantized_lstm_ops": "DynamicQuantizeLSTM",
+        },
+        "data_licences": [LICENCES[s] for s in cfg["sources"]],
+    }
+    return entry, summary
+
+
+def lean(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Metrics rounded for the manifest."""
+
+    def r(v: Any) -> Any:
+        return round(v, 4) if isinstance(v, float) else v
+
+    return {
+        **{k: r(v) for k, v in metrics.items() if k != "per_track"},
+        "per_track": [{k: r(v) for k, v in p.items()} for p in metrics["per_track"]],
+    }
+
+
+def stream_vs_batch(model: OdometryModel, track: Track) -> float:
+    """Max position difference [m] over a sequence: windows one by one vs in one batch."""
+    w = all_windows(track)
+    alone = np.concatenate([model.predict(w[i : i + 1]) for i in range(len(w))])
+    batch = np.concatenate([model.predict(w[i : i + 256]) for i in range(0, len(w), 256)])
+    t = track.stride_times
+    a = integrate(t, alone[:, 0], alone[:, 1]).xy
+    b = integrate(t, batch[:, 0], batch[:, 1]).xy
+    return float(np.max(np.linalg.norm(a - b, axis=1)))
+
+
+def run(args: argparse.Namespace) -> int:
+    from ionet.training.export import batch_invariance
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
+    start = time.monotonic()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("*.onnx"):
+        old.unlink()
+    splits = [s for s in args.eval.split(",") if s]
+    entries = []
+    track_cache: dict[tuple[str, str, int], list[Track]] = {}
+    jobs = [(t, False) for t in args.model] + [(t, True) for t in args.reference]
+    for text, reference in jobs:
+        run_dir, name = parse_model_arg(text)
+        entry, summary = export_run(run_dir, name, out)
+        entry["role"] = "reference" if reference else "candidate"
+        cfg = summary["config"]
+        entry["metrics"] = {"val_torch_selection": lean(summary["val"])}
+        # Every model of an attachment is scored on the same recordings (all datasets'); the
+        # joint model per attachment too, so it can compete for each attachment's default.
+        scored = list(ATTACHMENTS) if cfg["attachment"] == JOINT else [cfg["attachment"]]
+        for precision in ("fp32", "int8"):
+            sess = open_session(out, entry["files"][precision], [None, 200, 6], [None, 2], 2)
+            model = OdometryModel(entry, precision, sess)
+            for split in splits:
+                parts = {}
+                for att in scored:
+                    key = (att, split, cfg["offset"])
+                    if key not in track_cache:
+                        track_cache[key] = load_tracks(
+                            args.data, att, SOURCES, split, cfg["offset"]
+                        )
+                    parts[att] = evaluate(model.predict, track_cache[key])
+                    if cfg["attachment"] == JOINT:
+                        by_att = entry["metrics"].setdefault("by_attachment", {})
+                        by_att.setdefault(att, {})[f"{split}_{precision}"] = lean(parts[att])
+                total = summarise([p for m in parts.values() for p in m["per_track"]])
+                entry["metrics"][f"{split}_{precision}"] = lean(total)
+                log.info(
+                    "%s %s %s: ATE %.2f m, RPE10 %.2f m",
+                    name,
+                    precision,
+                    split,
+                    total["ate"],
+                    total["rpe10"],
+                )
+        if reference:
+            # Scored at both precisions above; shipped as int8 only to keep models/ small.
+            (out / entry["files"].pop("fp32")["file"]).unlink()
+        entries.append(entry)
+
+    defaults = pick_defaults(entries, dict(d.split("=", 1) for d in args.default))
+    manifest: dict[str, Any] = {
+        "schema_version": 1,
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "about": "IONet odometry models (Chen et al., AAAI 2018) and the attachment classifier. "
+        "See MODEL_CARD.md. Load with ionet.core.registry.ModelRegistry.",
+        "defaults": {a: d["model"] for a, d in defaults.items()},
+        "default_reasons": {a: d["reason"] for a, d in defaults.items()},
+        "fallback": args.fallback,
+        "models": entries,
+        "licences": LICENCES,
+    }
+    manifest["classifier"] = classifier_entry(args.classifier, out) if args.classifier else None
+
+    # Batch invariance, measured on the handheld default: 64 windows of different test
+    # recordings (as the cross-session batcher mixes devices) and one whole test sequence.
+    probe_name = manifest["defaults"].get("handheld") or entries[0]["name"]
+    probe = next(e for e in entries if e["name"] == probe_name)
+    tracks = load_tracks(args.data, probe["attachment"], SOURCES, "test")
+    rng = np.random.default_rng(0)
+    mix = np.stack(
+        [
+            all_windows(t)[rng.integers(len(t.ends))]
+            for t in tracks
+            for _ in range(64 // len(tracks) + 1)
+        ]
+    )[:64]
+    invariance = {}
+    for precision in ("fp32", "int8"):
+        sess = open_session(out, probe["files"][precision], [None, 200, 6], [None, 2], 1)
+        model = OdometryModel(probe, precision, sess)
+        invariance[precision] = {
+            **batch_invariance(model.predict, mix),
+            "model": probe_name,
+            "stream_vs_batch_max_position_diff_m": stream_vs_batch(model, tracks[0]),
+            "sequence": tracks[0].name,
+        }
+        log.info("batch invariance %s: %s", precision, invariance[precision])
+    manifest["batch_invariance"] = invariance
+    manifest["default_precision"], manifest["precision_reason"] = pick_precision(
+        args.precision, entries, manifest["defaults"], invariance
+    )
+
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+    for precision in ("fp32", "int8"):
+        ModelRegistry.load(out, precision=precision)  # the result must load as the service does
+    log.info(
+        "wrote %s (%d models, %.1f MB) in %.0f s",
+        out,
+        len(entries),
+        sum(p.stat().st_size for p in out.glob("*.onnx")) / 1e6,
+        time.monotonic() - start,
+    )
+    return 0
+
+
+def val_ate(entry: dict[str, Any], attachment: str, precision: str = "fp32") -> float:
+    """An entry's val ATE on one attachment's val recordings (NaN if not scored)."""
+    m = entry["metrics"]
+    if entry["attachment"] == JOINT:
+        m = m.get("by_attachment", {}).get(attachment, {})
+    return float(m.get(f"val_{precision}", {}).get("ate", np.nan))
+
+
+def pick_defaults(
+    entries: list[dict[str, Any]], forced: dict[str, str]
+) -> dict[str, dict[str, str]]:
+    """Per attachment: the forced model, else the lowest fp32 val ATE among the attachment's
+    own models and the joint one, scored on that attachment's val recordings."""
+    out = {}
+    for att in ATTACHMENTS:
+        cands = [e for e in entries if e["attachment"] in (att, JOINT) and e["role"] == "candidate"]
+        if att in forced:
+            out[att] = {"model": forced[att], "reason": "chosen explicitly at export"}
+        elif cands and any(e["attachment"] == att for e in entries):
+            best = min(cands, key=lambda e: np.nan_to_num(val_ate(e, att), nan=np.inf))
+            scores = ", ".join(f"{e['name']} {val_ate(e, att):.2f} m" for e in cands)
+            refs = ", ".join(
+                f"{e['name']} {val_ate(e, att):.2f} m"
+                for e in entries
+                if e["attachment"] == att and e["role"] == "reference"
+            )
+            out[att] = {
+                "model": best["name"],
+                "reason": f"lowest val ATE (fp32) on the {att} val recordings: {scores}"
+                + (f" (reference formulations, not served: {refs})" if refs else ""),
+            }
+    return out
+
+
+def pick_precision(
+    choice: str,
+    entries: list[dict[str, Any]],
+    defaults: dict[str, str],
+    invariance: dict[str, Any],
+) -> tuple[str, str]:
+    """int8 only if every default model's val ATE is within 3 % of fp32 and int8 batches are
+    bit-identical to lone windows (the service's stream == REST guarantee)."""
+    by_name = {e["name"]: e for e in entries}
+    worst = 0.0
+    for att, name in defaults.items():
+        fp32, int8 = val_ate(by_name[name], att), val_ate(by_name[name], att, "int8")
+        if np.isfinite(fp32) and np.isfinite(int8):
+            worst = max(worst, int8 / fp32 - 1.0)
+    invariant = invariance["int8"]["bit_identical"]
+    facts = (
+        f"int8 val ATE is at most {100 * worst:+.1f} % vs fp32 over the default models; "
+        f"int8 batched == alone: {invariant} (max |diff| "
+        f"{invariance['int8']['max_abs_diff_dl_m']:.2e} m in dl), fp32: "
+        f"{invariance['fp32']['bit_identical']}"
+    )
+    if choice != "auto":
+        return choice, f"chosen explicitly at export; {facts}"
+    if worst <= INT8_ATE_TOLERANCE and invariant:
+        return "int8", f"int8 meets both conditions; {facts}"
+    why = []
+    if worst > INT8_ATE_TOLERANCE:
+        why.append("int8 costs more than 3 % ATE")
+    if not invariant:
+        why.append(
+            "dynamic quantisation scales the input over the whole batch, so a window's "
+            "int8 result depends on the other devices' windows in its batch"
+        )
+    return "fp32", f"fp32 because {' and '.join(why)}; {facts}"
+
+
+def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
+    from ionet.training.classifier import load_classifier
+    from ionet.training.export import export_classifier
+
+    net, s = load_classifier(run_dir)
+    path = out / "attachment-classifier.onnx"
+    export_classifier(net, path, len(s["features"]))
+    entry = {
+        "name": "attachment-classifier",
+        **file_entry(path),
+        "precision": "fp32",
+        "classes": s["classes"],
+        "switch_windows": s["switch_windows"],
+        "switch_rule": "core.attachment.AttachmentDetector: a switch needs switch_windows "
+        "consecutive windows (0.1 s apart) voting for the same other class; "
+        "switch_windows is the smallest count with no wrong switch on val",
+        "window": 200,
+        "features": s["features"],
+        "feature_code": "core.classifier_features.window_features",
+        "feature_mean": s["feature_mean"],
+        "feature_std": s["feature_std"],
+        "training": {
+            "config": s["config"],
+            "splits": s["splits"],
+            "train_windows_per_class": s["train_windows_per_class"],
+            "best_epoch": s["best_epoch"],
+            "train_seconds": round(s["train_seconds"], 1),
+        },
+        "metrics": {
+            "val": s["val"],
+            "test": s["test"],
+            "confusion_layout": "rows true class, columns predicted, order of classes",
+        },
+    }
+    sess = open_session(out, entry, [None, len(s["features"])], [None, len(s["classes"])], 1)
+    AttachmentClassifier(entry, sess)  # constructs, i.e. the entry is complete
+    return entry

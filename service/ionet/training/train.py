@@ -1,0 +1,228 @@
+"""Fit one IONet model: train split for the weights, val split for early stopping only."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ionet.core.features import FeatureSpec, decode, model_input
+from ionet.core.readers import find_recordings
+from ionet.core.recording import Recording
+from ionet.training.data import (
+    Augment,
+    Sampler,
+    Track,
+    input_stats,
+    load_tracks,
+    output_scale,
+    targets,
+)
+from ionet.training.evaluate import Predictor, evaluate
+from ionet.training.model import IONet
+
+log = logging.getLogger("ionet.train")
+CHECKPOINT = "checkpoint.pt"
+SUMMARY = "summary.json"
+
+
+@dataclass
+class TrainConfig:
+    """Everything that determines a run; stored in the checkpoint and the manifest."""
+
+    attachment: str = "handheld"
+    sources: tuple[str, ...] = ("oxiod", "advio", "ridi")
+    # Validation always spans every dataset, so formulations trained on different sources
+    # are selected on the same recordings.
+    val_sources: tuple[str, ...] = ("oxiod", "advio", "ridi")
+    frame: str = "gravity"
+    heading: str = "gyro"
+    labels: str = "smoothed"
+    augment: str = "none"
+    offset: int = 0
+    epochs: int = 20
+    patience: int = 4
+    max_minutes: float = 30.0
+    batch: int = 128
+    train_stride: int = 30
+    lr: float = 1.5e-3
+    kappa: float = 1.0
+    hidden: int = 96
+    layers: int = 2
+    dropout: float = 0.25
+    seed: int = 0
+    threads: int = 2
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def spec_for(cfg: TrainConfig, train: list[Track], rng: np.random.Generator) -> FeatureSpec:
+    """The feature spec with normalisation fitted on the training windows."""
+    spec = FeatureSpec(frame=cfg.frame, heading=cfg.heading, offset=cfg.offset)
+    mean, std = input_stats(train, spec, rng)
+    spec = replace(spec, mean=mean, std=std)
+    return replace(spec, output_scale=output_scale(train, cfg.labels, spec))
+
+
+def torch_predictor(net: IONet, spec: FeatureSpec) -> Predictor:
+    """Raw windows -> (dl, dpsi) through the torch network and the serving decode path."""
+
+    def predict(w: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            raw = net(torch.from_numpy(model_input(w, spec))).numpy()
+        return decode(raw, w, spec)
+
+    return predict
+
+
+def init_head_bias(net: IONet, train: list[Track], label_kind: str, spec: FeatureSpec) -> None:
+    """Start the head at the mean target: dl's mean is several of its stds away from zero,
+    which Adam at the paper's learning rate would need thousands of steps to walk to."""
+    y = np.concatenate([t.labels(label_kind)[t.valid] for t in train])
+    with torch.no_grad():
+        net.head.bias[0] = float(np.mean(y[:, 0]) / spec.output_scale[0])
+
+
+def loss_fn(out: torch.Tensor, y: torch.Tensor, kappa: float) -> torch.Tensor:
+    """The paper's ||dl - dl~||^2 + kappa ||dpsi - dpsi~||^2, on unit-scaled targets."""
+    return ((out[:, 0] - y[:, 0]) ** 2).mean() + kappa * ((out[:, 1] - y[:, 1]) ** 2).mean()
+
+
+def val_loss(net: IONet, tracks: list[Track], spec: FeatureSpec, cfg: TrainConfig) -> float:
+    sampler = Sampler(tracks, cfg.labels, 10, Augment())
+    kappa = 0.0 if cfg.heading == "gyro" else cfg.kappa
+    total, n = 0.0, 0
+    with torch.no_grad():
+        for w, y in sampler.epoch(np.random.default_rng(0), 1024):
+            x = torch.from_numpy(model_input(w, spec))
+            t = torch.from_numpy(targets(w, y, spec).astype(np.float32))
+            total += float(loss_fn(net(x), t, kappa)) * len(w)
+            n += len(w)
+    return total / max(n, 1)
+
+
+def fit(
+    cfg: TrainConfig,
+    data_root: Path,
+    out_dir: Path,
+    recordings: list[Recording] | None = None,
+    progress: bool = True,
+    table: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Train, keep the epoch with the lowest val loss, write checkpoint + summary to out_dir."""
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recs = find_recordings(data_root) if recordings is None else recordings
+    train = load_tracks(data_root, cfg.attachment, cfg.sources, "train", cfg.offset, recs, table)
+    val = load_tracks(data_root, cfg.attachment, cfg.val_sources, "val", cfg.offset, recs, table)
+    if not train or not val:
+        raise ValueError(f"{cfg.attachment} from {cfg.sources}: no train or no val recordings")
+    spec = spec_for(cfg, train, rng)
+    augment = Augment.parse(cfg.augment)
+    sampler = Sampler(train, cfg.labels, cfg.train_stride, augment, cfg.offset)
+    net = IONet(len(spec.feature_order), cfg.hidden, cfg.layers, cfg.dropout)
+    init_head_bias(net, train, cfg.labels, spec)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    kappa = 0.0 if cfg.heading == "gyro" else cfg.kappa
+    log.info(
+        "%s: %d train tracks (%d windows/epoch), %d val tracks",
+        cfg.attachment,
+        len(train),
+        sampler.count(),
+        len(val),
+    )
+
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"val_loss": float("inf")}
+    best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    start = time.monotonic()
+    for epoch in range(1, cfg.epochs + 1):
+        t0 = time.monotonic()
+        net.train()
+        losses = []
+        bar = tqdm(
+            sampler.epoch(rng, cfg.batch),
+            total=-(-sampler.count() // cfg.batch),
+            desc=f"epoch {epoch}",
+            disable=not progress,
+            leave=False,
+        )
+        for w, y in bar:
+            x = torch.from_numpy(model_input(w, spec))
+            t = torch.from_numpy(targets(w, y, spec).astype(np.float32))
+            opt.zero_grad()
+            loss = loss_fn(net(x), t, kappa)
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        train_s = time.monotonic() - t0
+        net.eval()
+        vl = val_loss(net, val, spec, cfg)
+        metrics = evaluate(torch_predictor(net, spec), val)
+        row = {
+            "epoch": epoch,
+            "train_loss": float(np.mean(losses)),
+            "val_loss": vl,
+            "val_ate": metrics["ate"],
+            "val_rpe10": metrics["rpe10"],
+            "val_distance_ratio": metrics["distance_ratio"],
+            "train_s": train_s,
+            "epoch_s": time.monotonic() - t0,
+        }
+        history.append(row)
+        log.info(
+            "epoch %d  train %.4f  val %.4f  val ATE %.2f m  RPE10 %.2f m  dist x%.2f  "
+            "(%.0f s train, %.0f s total)",
+            epoch,
+            row["train_loss"],
+            vl,
+            metrics["ate"],
+            metrics["rpe10"],
+            metrics["distance_ratio"],
+            train_s,
+            row["epoch_s"],
+        )
+        if vl < best["val_loss"]:
+            best = {**row, "val": metrics}
+            best_state = {k: v.clone() for k, v in net.state_dict().items()}
+        elif epoch - best["epoch"] >= cfg.patience:
+            log.info("early stop: val loss has not improved for %d epochs", cfg.patience)
+            break
+        if time.monotonic() - start > 60 * cfg.max_minutes:
+            log.info("time budget of %.0f min reached", cfg.max_minutes)
+            break
+    net.load_state_dict(best_state)
+    summary = {
+        "config": asdict(cfg),
+        "spec": spec.to_dict(),
+        "train_tracks": [t.name for t in train],
+        "val_tracks": [t.name for t in val],
+        "windows_per_epoch": sampler.count(),
+        "history": history,
+        "best_epoch": best["epoch"],
+        "val": best["val"],
+        "train_seconds": time.monotonic() - start,
+        "seconds_per_epoch": float(np.mean([h["train_s"] for h in history])),
+        "torch": torch.__version__,
+    }
+    torch.save({"state_dict": net.state_dict(), "summary": summary}, out_dir / CHECKPOINT)
+    (out_dir / SUMMARY).write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def load_checkpoint(run_dir: Path) -> tuple[IONet, dict[str, Any]]:
+    """The trained network (eval mode) and its summary from a run directory."""
+    ckpt = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+    cfg = ckpt["summary"]["config"]
+    net = IONet(6, cfg["hidden"], cfg["layers"], cfg["dropout"])
+    net.load_state_dict(ckpt["state_dict"])
+    return net.eval(), ckpt["summary"]
