@@ -31,6 +31,7 @@ evaluate: $(BIN)/.runtime
 	$(BIN)/ionet evaluate --method ionet,pdr,sins,still --data $(DATA) --split test
 
 bench: $(BIN)/.dev
+	$(BIN)/pip install -q -e '.[bench]'
 	$(BIN)/python -m benchmarks.stream_load
 
 clean:

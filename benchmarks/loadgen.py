@@ -1,0 +1,201 @@
+"""Load generator process: simulated phones streaming IMU frames in real time over WebSockets.
+
+One asyncio loop drives all of this process's devices: each sends a 10-sample binary frame every
+0.1 s (100 Hz), the devices' phases spread evenly over the 0.1 s period as unsynchronised
+phones would be. The frame whose first sample is stride k's last one completes that stride, so
+its send time is matched with the pose whose `t` is that sample's time; latency is the pose's
+arrival minus that send. Run by `benchmarks.stream_load`, one process or several:
+
+    python -m benchmarks.loadgen CONFIG.json
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import resource
+import struct
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
+RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
+RATE_HZ = 100
+FRAME = 10  # samples per frame
+PERIOD = FRAME / RATE_HZ  # 0.1 s: one frame, one stride
+DEVICE_T0 = 1000.0  # device clock at a stream's first sample
+SLOT = 0.002  # send-schedule granularity [s]: at most 50 wake-ups per 0.1 s period
+
+
+@dataclass
+class Device:
+    id: str
+    records: np.ndarray  # RECORD [frames * FRAME]
+    phase: float
+    sent: np.ndarray  # monotonic send time per frame (NaN: not sent)
+    received: np.ndarray  # monotonic pose arrival per frame (NaN: none)
+    blob: bytes = b""  # records.tobytes(), sliced per frame
+    ws: object | None = None
+    errors: Counter[str] = field(default_factory=Counter)
+    closed: str = ""
+    unmatched: int = 0
+
+
+def device_records(source: np.ndarray, offset: int, n_samples: int) -> np.ndarray:
+    """`n_samples` records on a uniform 100 Hz clock, values from `source` (wrapping round)."""
+    rec = np.zeros(n_samples, RECORD)
+    rec["t"] = DEVICE_T0 + np.arange(n_samples) / RATE_HZ
+    idx = (offset + np.arange(n_samples)) % len(source)
+    rec["imu"] = source[idx]
+    return rec
+
+
+_HEAD = struct.Struct("<IHH")  # seq, count, flags: the layout of HEADER
+_REC = RECORD.itemsize * FRAME
+
+
+def frame_bytes(dev: Device, k: int) -> bytes:
+    """Binary frame k: a packed header and a slice of the pre-serialised records."""
+    return _HEAD.pack(k, FRAME, 0) + dev.blob[k * _REC : (k + 1) * _REC]
+
+
+async def _receive(dev: Device) -> None:
+    from websockets.exceptions import ConnectionClosed
+
+    assert dev.ws is not None
+    received, n = dev.received, len(dev.received)
+    try:
+        async for raw in dev.ws:  # type: ignore[attr-defined]
+            now = time.monotonic()
+            msg = json.loads(raw)
+            kind = msg.get("type")
+            if kind == "pose":
+                k = round((msg["t"] - DEVICE_T0) * RATE_HZ / FRAME)
+                if 0 <= k < n and np.isnan(received[k]):
+                    received[k] = now
+                else:
+                    dev.unmatched += 1
+            elif kind == "error":
+                dev.errors[str(msg.get("code"))] += 1
+    except ConnectionClosed as err:
+        dev.closed = f"{err.rcvd.code if err.rcvd else '-'} {err.rcvd.reason if err.rcvd else ''}"
+
+
+async def _open(url: str, dev: Device, hello: dict, gate: asyncio.Semaphore) -> None:
+    from websockets.asyncio.client import connect
+
+    async with gate:
+        ws = await connect(
+            f"{url}?device_id={dev.id}", compression=None, proxy=None, open_timeout=30,
+            ping_interval=None, close_timeout=5, max_queue=None,
+        )  # fmt: skip
+    await ws.send(json.dumps(hello))
+    reply = json.loads(await asyncio.wait_for(ws.recv(), 30))
+    if reply.get("type") != "ready":
+        raise RuntimeError(f"{dev.id}: expected a ready message, got {reply}")
+    dev.ws = ws
+
+
+async def _send_all(devices: list[Device], t0: float, n_frames: int) -> np.ndarray:
+    """Send every device's frames on schedule; returns how late each send was [s]."""
+    order = sorted(devices, key=lambda d: d.phase)
+    lag = np.full((len(order), n_frames), np.nan)
+    for k in range(n_frames):
+        for j, dev in enumerate(order):
+            due = t0 + dev.phase + k * PERIOD
+            delay = due - time.monotonic()
+            if delay > SLOT:  # frames due within one slot go out together: fewer wake-ups
+                await asyncio.sleep(delay)
+            if dev.closed or dev.ws is None:
+                continue
+            now = time.monotonic()
+            dev.sent[k] = now
+            lag[j, k] = now - due
+            try:
+                await dev.ws.send(frame_bytes(dev, k))  # type: ignore[attr-defined]
+            except Exception as err:  # the connection went: counted, the others go on
+                dev.closed = dev.closed or repr(err)
+    return lag
+
+
+async def run(config: dict) -> dict:
+    sources = np.load(config["sources"])
+    srcs = [sources[k] for k in sorted(sources.files)]
+    t0 = float(config["t0"])
+    warmup, measure = float(config["warmup_s"]), float(config["measure_s"])
+    n_frames = int(np.ceil((warmup + measure + 1.0) / PERIOD))
+    devices = []
+    for spec in config["devices"]:
+        src = srcs[spec["source"] % len(srcs)]
+        devices.append(Device(
+            spec["id"], device_records(src, int(spec["offset"]), n_frames * FRAME),
+            float(spec["phase"]), np.full(n_frames, np.nan), np.full(n_frames, np.nan),
+        ))  # fmt: skip
+        devices[-1].blob = devices[-1].records.tobytes()
+    hello = {"type": "hello", "attachment": config.get("attachment", "auto")}
+    gate = asyncio.Semaphore(32)
+    await asyncio.wait_for(
+        asyncio.gather(*(_open(config["url"], d, hello, gate) for d in devices)),
+        max(5.0, t0 - time.monotonic()),
+    )
+    receivers = [asyncio.create_task(_receive(d)) for d in devices]
+    lag = await _send_all(devices, t0, n_frames)
+    await asyncio.sleep(1.0)  # the last poses
+    await asyncio.gather(*(d.ws.close() for d in devices if d.ws is not None),  # type: ignore[attr-defined]
+                         return_exceptions=True)  # fmt: skip
+    await asyncio.wait(receivers, timeout=10)
+
+    lo, hi = t0 + warmup, t0 + warmup + measure
+    rates, latencies, lost, expected = [], [], 0, 0
+    for d in devices:
+        in_window = (d.received >= lo) & (d.received < hi)
+        rates.append(float(np.count_nonzero(in_window)) / measure)
+        sent_in = (d.sent >= lo) & (d.sent < hi)
+        sent_in[0] = False  # the first frame completes no stride
+        lat = d.received[sent_in] - d.sent[sent_in]
+        lost += int(np.count_nonzero(np.isnan(lat)))
+        expected += len(lat)
+        latencies.append(lat[~np.isnan(lat)])
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    errors: Counter[str] = Counter()
+    for d in devices:
+        errors.update(d.errors)
+    lag_in = lag[:, int(warmup / PERIOD) :]
+    return {
+        "rates": rates,
+        "latencies": np.concatenate(latencies).tolist() if latencies else [],
+        "lost": lost,
+        "expected": expected,
+        "unmatched": sum(d.unmatched for d in devices),
+        "closed": sum(1 for d in devices if d.closed),
+        "close_reasons": dict(Counter(d.closed[:80] for d in devices if d.closed)),
+        "errors": dict(errors),
+        "send_lag_p99": float(np.nanpercentile(lag_in, 99)) if np.isfinite(lag_in).any() else 0,
+        "send_lag_max": float(np.nanmax(lag_in)) if np.isfinite(lag_in).any() else 0.0,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print("usage: python -m benchmarks.loadgen CONFIG.json", file=sys.stderr)
+        return 2
+    config = json.loads(Path(argv[0]).read_text())
+    try:
+        import uvloop  # optional: a faster event loop where installed
+    except ImportError:
+        result = asyncio.run(run(config))
+    else:  # pragma: no cover - depends on the environment
+        result = uvloop.run(run(config))
+    Path(config["result"]).write_text(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

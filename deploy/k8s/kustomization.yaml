@@ -1,0 +1,19 @@
+# kubectl apply -k deploy/k8s   (set the image first: kustomize edit set image ionet=REGISTRY/ionet:TAG)
+apiVersion: kustomize.config.k8s.io/v1beta1
+kind: Kustomization
+namespace: ionet
+labels:
+  - pairs:
+      app.kubernetes.io/name: ionet
+      app.kubernetes.io/part-of: ionet
+    includeSelectors: false
+resources:
+  - namespace.yaml
+  - configmap.yaml
+  - deployment.yaml
+  - service.yaml
+  - hpa.yaml
+  - pdb.yaml
+images:
+  - name: ionet
+    newTag: 0.1.0

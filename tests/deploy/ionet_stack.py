@@ -1,0 +1,326 @@
+"""Real processes for the deploy tests: `ionet serve`, the `prometheus` binary, IMU streamers.
+
+Everything listens on 127.0.0.1 only, and every wait is bounded in time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from itertools import zip_longest
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+DEPLOY = ROOT / "deploy"
+DASHBOARD = DEPLOY / "grafana" / "dashboards" / "ionet.json"
+HOST = "127.0.0.1"
+RATE_HZ = 100
+FRAME = 10  # samples per frame: one frame every 0.1 s, one stride each
+HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
+RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((HOST, 0))
+        return int(s.getsockname()[1])
+
+
+def _tail(path: Path, n: int = 4000) -> str:
+    try:
+        return path.read_text(errors="replace")[-n:]
+    except OSError:
+        return "<no log>"
+
+
+@dataclass
+class Proc:
+    """A child process with its log file; `stop` ends it (SIGTERM, then SIGKILL)."""
+
+    name: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def check_alive(self) -> None:
+        if self.popen.poll() is not None:
+            raise RuntimeError(
+                f"{self.name} exited with {self.popen.returncode}:\n{_tail(self.log)}"
+            )
+
+    def stop(self, timeout: float = 15.0) -> None:
+        if self.popen.poll() is None:
+            self.popen.terminate()
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5)
+
+
+def spawn(name: str, cmd: list[str], log: Path, env: dict[str, str] | None = None) -> Proc:
+    fh = log.open("wb")
+    try:
+        popen = subprocess.Popen(
+            cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT,
+            env={**os.environ, **(env or {})},
+        )  # fmt: skip
+    finally:
+        fh.close()
+    return Proc(name, popen, log)
+
+
+def wait_http_ok(proc: Proc, url: str, timeout: float) -> None:
+    """Poll `url` until it answers 200, the process dies, or `timeout` passes."""
+    deadline = time.monotonic() + timeout
+    last = "no answer"
+    while time.monotonic() < deadline:
+        proc.check_alive()
+        try:
+            r = httpx.get(url, timeout=2.0, trust_env=False)
+            if r.status_code == 200:
+                return
+            last = f"HTTP {r.status_code}: {r.text[:200]}"
+            if '"failed"' in r.text:  # the service gave up (e.g. models failed to load)
+                break
+        except httpx.HTTPError as err:
+            last = repr(err)
+        time.sleep(0.2)
+    raise RuntimeError(f"{proc.name}: {url} not OK ({last}):\n{_tail(proc.log)}")
+
+
+@contextlib.contextmanager
+def ionet_server(tmp: Path, env: dict[str, str] | None = None) -> Iterator[str]:
+    """`ionet serve` on a free loopback port; yields its base URL once /readyz is OK."""
+    port = free_port()
+    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", HOST, "--port", str(port)]
+    proc = spawn(
+        "ionet serve", cmd, tmp / "ionet.log", {"IONET_LOG_LEVEL": "warning", **(env or {})}
+    )
+    base = f"http://{HOST}:{port}"
+    try:
+        wait_http_ok(proc, f"{base}/readyz", timeout=90)
+        yield base
+    finally:
+        proc.stop()
+
+
+@contextlib.contextmanager
+def prometheus_server(
+    binary: str, tmp: Path, target: str, rule_files: list[Path]
+) -> Iterator[Prometheus]:
+    """The real Prometheus scraping `target` (host:port) every second, on its own port."""
+    port = free_port()
+    config = tmp / "prometheus.yml"
+    config.write_text(
+        json.dumps(  # JSON is YAML: no YAML writer is needed
+            {
+                "global": {"scrape_interval": "1s", "scrape_timeout": "900ms",
+                           "evaluation_interval": "1s"},
+                "rule_files": [str(p) for p in rule_files],
+                "scrape_configs": [
+                    {"job_name": "ionet", "metrics_path": "/metrics",
+                     "static_configs": [{"targets": [target]}]}
+                ],
+            },
+            indent=2,
+        )
+    )  # fmt: skip
+    storage = tmp / "tsdb"
+    storage.mkdir()
+    cmd = [
+        binary, f"--config.file={config}", f"--storage.tsdb.path={storage}",
+        f"--web.listen-address={HOST}:{port}", "--storage.tsdb.retention.time=1h",
+        "--log.level=warn",
+    ]  # fmt: skip
+    proc = spawn("prometheus", cmd, tmp / "prometheus.log")
+    prom = Prometheus(f"http://{HOST}:{port}", proc)
+    try:
+        wait_http_ok(proc, f"{prom.base}/-/ready", timeout=60)
+        yield prom
+    finally:
+        proc.stop()
+
+
+@dataclass
+class Prometheus:
+    base: str
+    proc: Proc
+
+    def query(self, expr: str, at: float | None = None) -> list[dict]:
+        """Instant query; the result vector (raises on a PromQL or HTTP error)."""
+        params = {"query": expr}
+        if at is not None:
+            params["time"] = f"{at:.3f}"
+        r = httpx.get(f"{self.base}/api/v1/query", params=params, timeout=10.0, trust_env=False)
+        body = r.json()
+        if r.status_code != 200 or body.get("status") != "success":
+            raise AssertionError(f"query failed: {expr}\n{r.status_code} {body}")
+        data = body["data"]
+        if data["resultType"] == "scalar":
+            return [{"metric": {}, "value": data["result"]}]
+        return list(data["result"])
+
+    def wait_for(self, expr: str, timeout: float) -> list[dict]:
+        """Poll until `expr` has a result, at most `timeout` seconds."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.proc.check_alive()
+            result = self.query(expr)
+            if result:
+                return result
+            time.sleep(0.5)
+        raise TimeoutError(f"no result for {expr!r} within {timeout:.0f} s")
+
+
+def binary_frame(seq: int, t: np.ndarray, imu: np.ndarray) -> bytes:
+    head = np.zeros(1, HEADER)
+    head["seq"], head["count"] = seq, len(t)
+    rec = np.zeros(len(t), RECORD)
+    rec["t"], rec["imu"] = t, imu
+    return head.tobytes() + rec.tobytes()
+
+
+@dataclass
+class Script:
+    """What one simulated device sends: uniform 100 Hz samples and scheduled extras.
+
+    `events` maps a frame index to text messages sent just before that frame; before each
+    frame index in `replays` the previous frame's samples are sent again under a new seq
+    (times going backwards: the service drops those samples and reports it).
+    """
+
+    device_id: str
+    t: np.ndarray
+    imu: np.ndarray
+    hello: dict | None = None
+    events: dict[int, list[str]] = field(default_factory=dict)
+    replays: frozenset[int] = frozenset()
+
+
+@dataclass
+class Outcome:
+    device_id: str
+    frames_sent: int = 0
+    poses: list[dict] = field(default_factory=list)
+    errors: list[dict] = field(default_factory=list)
+    ready: dict | None = None
+    end: dict | None = None
+    closed: str = ""
+
+
+async def _run_device(base_ws: str, script: Script, stop_at: float, out: Outcome) -> None:
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    url = f"{base_ws}/v1/stream?device_id={script.device_id}"
+    async with connect(url, compression=None, proxy=None, open_timeout=10, close_timeout=5) as ws:
+
+        async def receive() -> None:
+            try:
+                async for raw in ws:
+                    msg = json.loads(raw)
+                    kind = msg.get("type")
+                    if kind == "pose":
+                        out.poses.append(msg)
+                    elif kind == "error":
+                        out.errors.append(msg)
+                    elif kind == "ready":
+                        out.ready = msg
+                    elif kind == "end":
+                        out.end = msg
+            except ConnectionClosed as err:
+                out.closed = repr(err)
+
+        reader = asyncio.create_task(receive())
+        if script.hello is not None:
+            await ws.send(json.dumps(script.hello))
+        loop = asyncio.get_running_loop()
+        start = loop.time()
+        n_frames = len(script.t) // FRAME
+        seq = 0
+        for k in range(n_frames):
+            if loop.time() >= stop_at:
+                break
+            for text in script.events.get(k, []):
+                await ws.send(text)
+            if k in script.replays and k > 0:
+                prev = slice((k - 1) * FRAME, k * FRAME)
+                await ws.send(binary_frame(seq, script.t[prev], script.imu[prev]))
+                seq += 1
+            sl = slice(k * FRAME, (k + 1) * FRAME)
+            await ws.send(binary_frame(seq, script.t[sl], script.imu[sl]))
+            seq += 1
+            out.frames_sent += 1
+            await asyncio.sleep(max(0.0, start + (k + 1) * FRAME / RATE_HZ - loop.time()))
+        # `end`: the server completes every window, sends every pose and an `end` summary,
+        # then closes (docs/protocol.md), so nothing in flight is lost to the test.
+        await ws.send(json.dumps({"type": "end"}))
+        await asyncio.wait_for(reader, 30)
+
+
+async def _run_all(base_ws: str, scripts: list[Script], max_s: float) -> list[Outcome]:
+    stop_at = asyncio.get_running_loop().time() + max_s
+    outcomes = [Outcome(s.device_id) for s in scripts]
+    await asyncio.wait_for(
+        asyncio.gather(*(_run_device(base_ws, s, stop_at, o)
+                         for s, o in zip(scripts, outcomes, strict=True))),
+        max_s + 30,
+    )  # fmt: skip
+    return outcomes
+
+
+def stream_devices(base_http: str, scripts: list[Script], max_s: float) -> list[Outcome]:
+    """Stream every script concurrently in real time; at most `max_s` s of sending."""
+    base_ws = "ws" + base_http.removeprefix("http")
+    return asyncio.run(_run_all(base_ws, scripts, max_s))
+
+
+def imu_sources(
+    data_root: Path | None, count: int, seconds: float
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """`count` (name, t [N], imu [N, 6]) streams of `seconds` on a uniform 100 Hz grid.
+
+    Real OxIOD recordings when `data_root` is given (each device a different recording or a
+    different stretch of one), else `ionet.core.synthetic` walks of every attachment.
+    """
+    n = round(seconds * RATE_HZ)
+    out: list[tuple[str, np.ndarray, np.ndarray]] = []
+    if data_root is not None:
+        from ionet.core.readers import load_recording
+        from ionet.core.resample import resample_recording_segments
+
+        by_kind: dict[str, list[Path]] = {}
+        for p in sorted((data_root / "oxiod").glob("*/*/syn/imu*.csv")):
+            by_kind.setdefault(p.parents[2].name, []).append(p)
+        # Interleave placements (handheld, pocket, trolley, ...) so devices differ.
+        order = [q for group in zip_longest(*by_kind.values()) for q in group if q is not None]
+        paths = order[: max(count, 1)]
+        grids = []
+        for p in paths:
+            seg = max(resample_recording_segments(load_recording(p)), key=lambda r: len(r.t))
+            if len(seg.t) >= n:
+                grids.append(seg)
+        if grids:
+            for i in range(count):
+                rec = grids[i % len(grids)]
+                lo = min((i // len(grids)) * 7 * RATE_HZ, len(rec.t) - n)
+                out.append((rec.name, rec.t[lo : lo + n], rec.imu[lo : lo + n]))
+            return out
+    from ionet.core.recording import ATTACHMENTS
+    from ionet.core.synthetic import synthesize
+
+    for i in range(count):
+        rec = synthesize(ATTACHMENTS[i % len(ATTACHMENTS)], seconds + 1.0, seed=i)
+        out.append((rec.name, rec.t[:n], rec.imu[:n]))
+    return out

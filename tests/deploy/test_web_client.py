@@ -1,0 +1,159 @@
+"""clients/web/index.html in a real headless Chromium against a real `ionet serve`.
+
+The page is driven over the Chrome DevTools Protocol: a CSV is put into its file input, it
+streams at 5x real time, the attachment is overridden mid-stream, and the page must show
+every pose, the server's `end` summary and a drawn track. Skipped where no Chromium is
+installed (`apt-get install chromium`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import contextlib
+import itertools
+import json
+import shutil
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from ionet_stack import ROOT, free_port, imu_sources, ionet_server
+
+BROWSER = next(
+    (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None
+)
+pytestmark = pytest.mark.skipif(
+    BROWSER is None, reason="no Chromium to drive the page (apt-get install chromium)"
+)
+PAGE = ROOT / "clients" / "web" / "index.html"
+SECONDS = 20.0
+SPEED = 5
+
+
+@contextlib.contextmanager
+def chromium(tmp: Path) -> Iterator[str]:
+    """Headless Chromium; yields the DevTools WebSocket URL of its page."""
+    port = free_port()
+    assert BROWSER is not None
+    proc = subprocess.Popen(
+        [BROWSER, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
+         f"--remote-debugging-port={port}", "--remote-debugging-address=127.0.0.1",
+         f"--user-data-dir={tmp / 'profile'}", "--window-size=1300,850", "about:blank"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                pages = httpx.get(f"http://127.0.0.1:{port}/json", trust_env=False).json()
+                yield next(p["webSocketDebuggerUrl"] for p in pages if p["type"] == "page")
+                break
+            except (httpx.HTTPError, StopIteration):
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise RuntimeError("Chromium did not open its DevTools port") from None
+                time.sleep(0.2)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+class DevTools:
+    def __init__(self, ws) -> None:
+        self.ws = ws
+        self.ids = itertools.count(1)
+
+    async def call(self, method: str, **params) -> dict:
+        i = next(self.ids)
+        await self.ws.send(json.dumps({"id": i, "method": method, "params": params}))
+        while True:
+            msg = json.loads(await asyncio.wait_for(self.ws.recv(), 30))
+            if msg.get("id") == i:
+                assert "error" not in msg, msg
+                return msg["result"]
+
+    async def js(self, expr: str):
+        out = await self.call("Runtime.evaluate", expression=expr, returnByValue=True)
+        assert "exceptionDetails" not in out, out
+        return out["result"].get("value")
+
+    async def wait_for(self, expr: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not await self.js(expr):
+            assert time.monotonic() < deadline, f"timed out waiting for {expr}"
+            await asyncio.sleep(0.25)
+
+
+async def drive(devtools_url: str, service_ws: str, csv: Path, n_rows: int) -> dict:
+    from websockets.asyncio.client import connect
+
+    async with connect(devtools_url, max_size=None, proxy=None) as ws:
+        dt = DevTools(ws)
+        await dt.call("Page.enable")
+        await dt.call("Page.navigate", url=PAGE.as_uri())
+        await dt.wait_for("document.readyState === 'complete'", 15)
+        await dt.js(
+            f"document.getElementById('url').value = {json.dumps(service_ws)};"
+            f"document.getElementById('device').value = 'web-test';"
+            f"document.getElementById('attachment').value = 'handheld';"
+            f"document.getElementById('speed').value = '{SPEED}';"
+        )
+        doc = await dt.call("DOM.getDocument")
+        node = await dt.call("DOM.querySelector", nodeId=doc["root"]["nodeId"], selector="#file")
+        await dt.call("DOM.setFileInputFiles", files=[str(csv)], nodeId=node["nodeId"])
+        await dt.wait_for("!document.getElementById('start').disabled", 10)
+        assert await dt.js("document.getElementById('s-total').textContent") == str(n_rows)
+        await dt.js("document.getElementById('start').click()")
+        await dt.wait_for("Number(document.getElementById('s-poses').textContent) > 20", 20)
+        await dt.js(
+            "const a = document.getElementById('attachment'); a.value = 'pocket';"
+            "a.dispatchEvent(new Event('change'));"
+        )
+        await dt.wait_for(
+            "document.getElementById('s-status').textContent.startsWith('closed')",
+            SECONDS / SPEED + 20,
+        )
+        shot = await dt.call("Page.captureScreenshot", format="png")
+        return {
+            "status": await dt.js("document.getElementById('s-status').textContent"),
+            "poses": int(await dt.js("document.getElementById('s-poses').textContent")),
+            "sent": int(await dt.js("document.getElementById('s-sent').textContent")),
+            "attachment": await dt.js("document.getElementById('s-att').textContent"),
+            "log": await dt.js("document.getElementById('log').innerText"),
+            "track": await dt.js("state.poses.map(p => [p.x, p.y, p.attachment])"),
+            "painted": await dt.js(
+                "(() => { const c = document.getElementById('plot');"
+                " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
+                " let n = 0; for (let i = 0; i < d.length; i += 4)"
+                "   if (d[i] === 0xd6 && d[i + 1] === 0x27 && d[i + 2] === 0x28) n++;"
+                " return n; })()"
+            ),
+            "png": base64.b64decode(shot["data"]),
+        }
+
+
+def test_page_streams_a_csv_and_draws_the_track(tmp_path: Path) -> None:
+    ((_, t, imu),) = imu_sources(None, 1, SECONDS)
+    csv = tmp_path / "walk.csv"
+    rows = np.column_stack([t, imu])
+    np.savetxt(csv, rows, delimiter=",", header="t,ax,ay,az,gx,gy,gz", comments="", fmt="%.6f")
+    with ionet_server(tmp_path) as base, chromium(tmp_path) as devtools:
+        result = asyncio.run(drive(devtools, "ws" + base.removeprefix("http"), csv, len(rows)))
+    (tmp_path / "page.png").write_bytes(result["png"])
+    strides = (len(rows) - 1) // 10
+    assert result["status"].startswith("closed (1000"), result["log"]
+    assert result["sent"] == len(rows)
+    assert result["poses"] == strides, result["log"]
+    assert f"end: {strides} poses, 0 dropped" in result["log"]
+    assert "ready: session" in result["log"] and "error" not in result["log"]
+    track = result["track"]
+    assert track[0][2] == "handheld" and track[-1][2] == "pocket"
+    assert np.isfinite(np.array([p[:2] for p in track], dtype=float)).all()
+    assert result["painted"] > 50, "no pocket-coloured track on the canvas"
