@@ -160,6 +160,9 @@ def walk(attachment: str = "handheld", seconds: float = 10.0, seed: int = 0) -> 
     return np.column_stack([rec.t, rec.imu])
 
 
+STALL_S = 2.0  # longest wait for a pose before the stream helper sends on regardless
+
+
 @dataclass
 class Streamed:
     poses: list[dict[str, Any]] = field(default_factory=list)
@@ -176,15 +179,22 @@ async def stream(
     binary: bool = False,
     frames: list[int] | None = None,
 ) -> Streamed:
-    """Stream `samples` (frames of 10, or the given sizes) as fast as possible; collect all."""
+    """Stream `samples` (frames of 10, or the given sizes); collect all that comes back.
+
+    Like a well-behaved phone, the next frame goes only once the poses of the strides already
+    sent have arrived (or after `STALL_S` without one), so no pose is dropped because a test
+    sent faster than it read on a loaded machine. Samples are taken as 100 Hz from the first.
+    """
     client = await connect(server.ws, device_id, attachment=attachment, binary=binary)
     got = Streamed()
+    arrived = asyncio.Event()
 
     async def receive() -> None:
         async for msg in client:
             kind = msg["type"]
             if kind == "pose":
                 got.poses.append(msg)
+                arrived.set()
             elif kind == "error":
                 got.errors.append(msg)
             elif kind == "dropped":
@@ -196,6 +206,12 @@ async def stream(
     bounds = np.cumsum([0, *(frames or [10] * (-(-len(samples) // 10)))])
     for lo, hi in itertools.pairwise(bounds):
         await client.send(samples[lo:hi])
+        while len(got.poses) < (min(hi, len(samples)) - 1) // 10:
+            arrived.clear()
+            try:
+                await asyncio.wait_for(arrived.wait(), STALL_S)
+            except TimeoutError:
+                break
     await client.end()
     await asyncio.wait_for(reader, 60)
     return got
