@@ -26,6 +26,7 @@ test: lint
 lint: $(BIN)/.dev
 	$(BIN)/ruff check service clients tests benchmarks
 	$(BIN)/ruff format --check service clients tests benchmarks
+	$(BIN)/mypy service clients
 
 evaluate: $(BIN)/.runtime
 	$(BIN)/ionet evaluate --method ionet,pdr,sins,still --data $(DATA) --split test

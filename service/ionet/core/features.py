@@ -70,7 +70,10 @@ class FeatureSpec:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> FeatureSpec:
         keys = cls.__dataclass_fields__.keys()
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in keys})
+        fields: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in keys
+        }
+        return cls(**fields)
 
 
 def up_vectors(windows: np.ndarray) -> np.ndarray:
