@@ -39,6 +39,8 @@ SERVER_ENV = {
     "IONET_MAX_BODY_BYTES": "4000000",
     "IONET_MAX_REST_SAMPLES": "20000",
     "IONET_LOG_LEVEL": "warning",
+    # Tests replay recordings much faster than real time; test_fairness runs the default.
+    "IONET_STREAM_RATE": "0",
 }
 
 

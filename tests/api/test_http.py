@@ -31,6 +31,9 @@ METRICS = {
     "ionet_poses_dropped_total": "counter",
     "ionet_errors_total": "counter",
     "ionet_attachment_switches_total": "counter",
+    "ionet_capacity_sessions": "gauge",
+    "ionet_stream_throttled_seconds_total": "counter",
+    "ionet_windows_abandoned_total": "counter",
 }
 
 

@@ -59,7 +59,7 @@ def test_checkpoint_is_small_json(parts: tuple[ModelRegistry, Batcher, Metrics])
     async def go() -> dict:
         store = MemoryStore(60)
         s = await claimed(parts, store)
-        s.start(None, [])
+        s.start(None, {"models": []})
         await feed(s, ROWS[:500])
         await s.checkpoint()
         s.cancel()
@@ -81,21 +81,21 @@ async def interrupted(
     session (which gets the samples after `resume_t`); and the checkpoint."""
     store = MemoryStore(60)
     whole = await claimed(parts, store)
-    whole.start(None, [])
+    whole.start(None, {"models": []})
     await feed(whole, ROWS, frame=frame)
     await whole.finish()
     expected = [asdict(p) for p in whole.outbox.queued()]
     whole.cancel()
 
     first = await claimed(parts, store)
-    first.start(None, [])
+    first.start(None, {"models": []})
     await feed(first, ROWS[:cut], frame=frame)
     await first.checkpoint()  # then the connection drops
     first.cancel()
     state = await store.load("dev")
     assert state is not None
     second = await claimed(parts, store)
-    second.resume(state, [])
+    second.resume(state, {"models": []})
     await feed(second, ROWS[ROWS[:, 0] > state["resume_t"]], seq0=500, frame=frame)
     await second.finish()
     got = [asdict(p) for p in second.outbox.queued()]
@@ -128,7 +128,7 @@ def test_a_replaced_session_cannot_overwrite_the_new_state(
     async def go() -> tuple[bool, Close, bool]:
         store = MemoryStore(60)
         old = await claimed(parts, store)
-        old.start(None, [])
+        old.start(None, {"models": []})
         await feed(old, ROWS[:300])
         before = await store.load("dev")
         new = await claimed(parts, store)  # e.g. the device reconnected through another replica

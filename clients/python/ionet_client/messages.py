@@ -15,6 +15,8 @@ class Ready(TypedDict):
     type: Literal["ready"]
     session: str
     models: list[ModelInfo]
+    # Streams the server admits at once (beyond it a stream is refused with `overloaded`).
+    capacity: NotRequired[int]
     # With `"resume": true` in the hello: whether a checkpoint was restored, and the device
     # time of the last sample it covers (resend the samples after it).
     resumed: NotRequired[bool]
@@ -57,6 +59,7 @@ class _ErrorBase(TypedDict):
 
 class Error(_ErrorBase, total=False):
     seq: int
+    retry_after_s: float  # on `overloaded` and `not_ready`: wait this long before retrying
 
 
 ServerMessage = Ready | PoseMessage | Dropped | End | Error

@@ -46,9 +46,13 @@ async def open_stream(
 ) -> tuple[ClientConnection, Ready]:
     """Connect, send the hello, and wait for `ready`, retrying per `backoff`."""
     delays = backoff.delays()
+    # The server reads a stream sending faster than real time at its own pace, and our pong
+    # waits behind the frames we sent before it: a late pong is no sign of a dead server.
+    options = {"compression": None, "ping_timeout": None, **ws_options}
     while True:
+        hint = 0.0  # the wait an `overloaded` refusal asks for
         try:
-            ws = await ws_connect(url, compression=None, **ws_options)
+            ws = await ws_connect(url, **options)
         except (TimeoutError, OSError, InvalidHandshake) as err:
             why = f"cannot connect to {url}: {err}"
         else:
@@ -66,10 +70,11 @@ async def open_stream(
                     message = first["message"] if first["type"] == "error" else str(first)
                     raise StreamRefused(code, message)
                 why = f"{url} refused the stream: {first['code']}: {first['message']}"
+                hint = float(first.get("retry_after_s") or 0.0)
         delay = next(delays, None)
         if delay is None:
             raise ServiceUnavailable(why)
-        await asyncio.sleep(delay)
+        await asyncio.sleep(max(delay, hint))
 
 
 class StreamClient:

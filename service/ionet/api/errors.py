@@ -49,9 +49,18 @@ class Code(StrEnum):
 
 
 class ApiError(Exception):
-    """An error with its stable code; `message` is for people and may change."""
+    """An error with its stable code; `message` is for people and may change. A refusal that
+    passes with time carries `retry_after_s`, the wait to suggest to the client."""
 
-    def __init__(self, code: Code, message: str) -> None:
+    def __init__(self, code: Code, message: str, retry_after_s: float | None = None) -> None:
         super().__init__(message)
         self.code = code
         self.message = message
+        self.retry_after_s = retry_after_s
+
+    def body(self) -> dict[str, object]:
+        """The JSON error object of both transports (`type` added on a stream)."""
+        out: dict[str, object] = {"code": self.code, "message": self.message}
+        if self.retry_after_s is not None:
+            out["retry_after_s"] = self.retry_after_s
+        return out

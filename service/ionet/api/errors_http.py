@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from fastapi.responses import JSONResponse
 
 from ionet.api.errors import ApiError, Code
@@ -14,11 +16,16 @@ STATUS = {
     Code.BAD_PARAMETER: 400,
     Code.UNKNOWN_DEVICE: 404,
     Code.TOO_LARGE: 413,
+    Code.TOO_MANY_SESSIONS: 429,
     Code.OVERLOADED: 503,
+    Code.DRAINING: 503,
     Code.NOT_READY: 503,
 }
 
 
 def http_error(service: Service, err: ApiError) -> JSONResponse:
     service.metrics.errors.labels(code=err.code).inc()
-    return JSONResponse({"code": err.code, "message": err.message}, STATUS.get(err.code, 500))
+    headers = None
+    if err.retry_after_s is not None:
+        headers = {"Retry-After": str(math.ceil(err.retry_after_s))}
+    return JSONResponse(err.body(), STATUS.get(err.code, 500), headers)

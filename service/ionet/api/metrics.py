@@ -62,6 +62,20 @@ class Metrics:
             registry=r,
         )
         self.sessions = Gauge("ionet_sessions", "Open streaming sessions", registry=r)
+        self.capacity = Gauge(
+            "ionet_capacity_sessions", "Streams admitted at once (IONET_MAX_SESSIONS)", registry=r
+        )
+        self.throttled = Counter(
+            "ionet_stream_throttled_seconds_total",
+            "Time streams sending faster than IONET_STREAM_RATE were not read",
+            registry=r,
+        )
+        self.windows_abandoned = Counter(
+            "ionet_windows_abandoned_total",
+            "Queued windows skipped because their session had closed",
+            ["model"],
+            registry=r,
+        )
         self.samples = Counter("ionet_samples_total", "IMU samples received", registry=r)
         self.samples_dropped = Counter(
             "ionet_samples_dropped_total",
@@ -84,7 +98,9 @@ class Metrics:
     def declare(self, models: Iterable[str], reasons: Iterable[str], codes: Iterable[str]) -> None:
         """Create every known label child so dashboards see zeros, not absent series."""
         for model in models:
-            for family in (self.queue_wait, self.inference, self.batch_size, self.windows):
+            families = (self.queue_wait, self.inference, self.batch_size, self.windows,
+                        self.windows_abandoned)  # fmt: skip
+            for family in families:
                 family.labels(model=model)
         for reason in reasons:
             self.samples_dropped.labels(reason=reason)

@@ -14,8 +14,11 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.metrics import Metrics
 from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
+from ionet.api.stream.fairness import WindowBucket
 from ionet.api.stream.session import Session
 from ionet.core.registry import ModelRegistry
+from ionet.core.resample import RATE_HZ
+from ionet.core.windows import STRIDE
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +44,8 @@ class Service:
         self.rest_slots = asyncio.Semaphore(settings.rest_concurrency)
         self.store: StateStore = open_store(settings.state_url, settings.state_ttl_s)
         self.draining = False  # SIGTERM: no new sessions
+        self.capacity = settings.capacity  # streams admitted at once
+        self.metrics.capacity.set(self.capacity)
 
     def load(self) -> None:
         """Load and warm every model, start the batcher; blocking, so run it off the loop."""
@@ -63,6 +68,11 @@ class Service:
         self.ready = True
         log.info("ready: %s", ", ".join(f"{a}={m.name}" for a, m in models.items()))
 
+    @property
+    def ready_info(self) -> dict[str, object]:
+        """What every `ready` message says about the server: models and capacity."""
+        return {"models": self.models, "capacity": self.capacity}
+
     def stop(self) -> None:
         self.ready = False
         if self.batcher is not None:
@@ -72,15 +82,35 @@ class Service:
         """Open sessions of `client` (an address), not counting device `other_than`'s."""
         return sum(s.client == client and s.device_id != other_than for s in self.sessions.values())
 
+    def refusal(self, device_id: str, client: str) -> ApiError | None:
+        """Why `device_id` (from address `client`) may not open a stream now, if it may not.
+        A device reconnecting replaces its own session, so it is never refused for capacity."""
+        s = self.settings
+        if self.draining:
+            return ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")
+        if not self.ready:
+            return ApiError(Code.NOT_READY, self.failure or "models loading", s.retry_after_s)
+        cap = s.max_sessions_per_client
+        if self.sessions_from(client, device_id) >= cap:
+            return ApiError(Code.TOO_MANY_SESSIONS, f"{cap} sessions open from {client}, the maximum")
+        if len(self.sessions) >= self.capacity and device_id not in self.sessions:
+            return ApiError(
+                Code.OVERLOADED,
+                f"{len(self.sessions)} streams open, this server's capacity; try again later",
+                s.retry_after_s,
+            )
+        return None
+
     async def open_session(self, device_id: str, client: str) -> Session:
         """A new session for `device_id`, from now on its owner in the state store. An older
         connection of the device is closed (`replaced`) after a last checkpoint, which is what
         the new one resumes from."""
         assert self.registry is not None and self.batcher is not None
         s = self.settings
+        bucket = WindowBucket(s.stream_rate * RATE_HZ / STRIDE, s.stream_burst_windows)
         session = Session(
             device_id, self.registry, self.batcher, self.metrics, s.send_queue,
-            s.max_inflight_windows, self.store, s.checkpoint_strides, client,
+            s.max_inflight_windows, self.store, s.checkpoint_strides, client, bucket,
         )  # fmt: skip
         previous = self.sessions.get(device_id)
         self.sessions[device_id] = session

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from pydantic import Field, SecretStr
@@ -32,9 +33,19 @@ class Settings(BaseSettings):
     # poses wait in the send queue, where the oldest can be dropped.
     ws_send_buffer_bytes: int = Field(default=32768, ge=4096)
     # Windows a session may have queued for inference before its reads pause (backpressure).
-    max_inflight_windows: int = Field(default=512, ge=1)
-    # Concurrent streams; more are refused with 1013.
-    max_sessions: int = Field(default=1000, ge=1)
+    max_inflight_windows: int = Field(default=64, ge=1)
+    # Concurrent streams; more are refused at once with `overloaded` (1013) and a retry hint.
+    # Unset: `sessions_per_core` for each CPU this process may run on.
+    max_sessions: int | None = Field(default=None, ge=1)
+    # Streams one core sustains at p99 <= 50 ms (measured: docs/benchmarks.md).
+    sessions_per_core: int = Field(default=100, ge=1)
+    # What a refused stream is told to wait before it tries again [s].
+    retry_after_s: float = Field(default=5.0, gt=0.0)
+    # Fairness: windows a stream may have inferred, as a multiple of real time (10 a second);
+    # a faster sender is slowed by not reading its socket (TCP back-pressure). 0: no limit.
+    stream_rate: float = Field(default=1.5, ge=0.0)
+    # ... after a burst of this many windows (a reconnecting phone resending a few seconds).
+    stream_burst_windows: int = Field(default=50, ge=1)
     # Largest WebSocket message [bytes]; larger ones close the stream with 1009.
     max_frame_bytes: int = Field(default=1 << 20, ge=1024)
     # Largest REST body [bytes] and most samples per REST request (1 h at 100 Hz); else 413.
@@ -63,6 +74,13 @@ class Settings(BaseSettings):
     state_ttl_s: int = Field(default=3600, ge=1)
     # SIGTERM: how long open sessions get to finish their windows and checkpoint [s].
     drain_timeout_s: float = Field(default=20.0, gt=0.0)
+
+    @property
+    def capacity(self) -> int:
+        """Streams admitted at once: `max_sessions`, else `sessions_per_core` per usable CPU."""
+        if self.max_sessions is not None:
+            return self.max_sessions
+        return self.sessions_per_core * len(os.sched_getaffinity(0))
 
     @property
     def origins(self) -> frozenset[str]:

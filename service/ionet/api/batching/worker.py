@@ -102,7 +102,16 @@ class ModelWorker:
                 wait = self._items[0].queued + self.deadline_s - time.monotonic()
                 if len(self._items) >= self.max_batch or wait <= 0 or self._stopping:
                     n = min(len(self._items), self.max_batch)
-                    return [self._items.popleft() for _ in range(n)]
+                    batch = [self._items.popleft() for _ in range(n)]
+                    # A closed session cancelled its futures: nobody waits for those windows.
+                    live = [item for item in batch if not item.future.cancelled()]
+                    if len(live) < n:
+                        self.metrics.windows_abandoned.labels(model=self.model.name).inc(
+                            n - len(live)
+                        )
+                    if live:
+                        return live
+                    continue
                 self._cond.wait(wait)
 
     def _run(self) -> None:

@@ -51,7 +51,7 @@ class Feed:
         self.duplicates = 0
         self.errors: deque[dict[str, Any]] = deque(maxlen=ERRORS_KEPT)
         self.session = session
-        self.session.start(None, service.models)
+        self.session.start(None, service.ready_info)
         self._reorder = Reorder(REORDER_S)
         self._queue: asyncio.Queue[np.ndarray | None] = asyncio.Queue(QUEUE_PUSHES)
         self._seen: deque[str] = deque()
@@ -146,11 +146,9 @@ class Feeds:
         if feed is not None and feed.alive:  # a new recording: the old one is complete
             await feed.close()
         service = self.service
-        if not service.ready:
-            raise ApiError(Code.NOT_READY, service.failure or "models loading")
-        limit = service.settings.max_sessions
-        if len(service.sessions) >= limit and device_id not in service.sessions:
-            raise ApiError(Code.OVERLOADED, f"{len(service.sessions)} sessions open, the maximum")
+        refusal = service.refusal(device_id, client)
+        if refusal is not None:
+            raise refusal
         session = await service.open_session(device_id, client)
         feed = Feed(service, session, key, self._ended)
         self.feeds[device_id] = feed

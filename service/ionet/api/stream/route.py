@@ -40,7 +40,7 @@ HELLO_FIRST = "a hello is only allowed as the first frame"
 
 async def _refuse(ws: WebSocket, metrics: Metrics, err: ApiError, close_code: int) -> None:
     metrics.errors.labels(code=err.code).inc()
-    await ws.send_text(json.dumps({"type": "error", "code": err.code, "message": err.message}))
+    await ws.send_text(json.dumps({"type": "error", **err.body()}))
     await ws.close(close_code, err.message[:120])
 
 
@@ -82,7 +82,7 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
                 session.fail(err, UNSUPPORTED)
             return
         if not session.started:
-            session.start(None, service.models)
+            session.start(None, service.ready_info)
         session.report(err)
         return
     if isinstance(msg, Hello):
@@ -92,16 +92,16 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         state = await service.load_state(session.device_id) if msg.resume else None
         if state is not None:
             try:
-                return session.resume(state, service.models)
+                return session.resume(state, service.ready_info)
             except (KeyError, TypeError, ValueError) as err:
                 log.warning("device %s: checkpoint unusable: %r", session.device_id, err)
         try:
-            session.start(msg, service.models)
+            session.start(msg, service.ready_info)
         except ApiError as err:
             session.fail(err, UNSUPPORTED)
         return
     if not session.started:
-        session.start(None, service.models)
+        session.start(None, service.ready_info)
     if isinstance(msg, Imu):
         await session.push(msg)
     elif isinstance(msg, SetAttachment):
@@ -132,21 +132,6 @@ async def _close_when_idle(session: Session, idle_s: float) -> None:
     session.fail(ApiError(Code.IDLE_TIMEOUT, f"no samples for {idle_s:g} s"), POLICY)
 
 
-def _admit(ws: WebSocket, service: Service, device_id: str) -> ApiError | None:
-    """Why an authorized `device_id` may not open a stream now, if it may not."""
-    if service.draining:
-        return ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")
-    if not service.ready:
-        return ApiError(Code.NOT_READY, "models loading")
-    client = ws.client.host if ws.client else ""
-    cap = service.settings.max_sessions_per_client
-    if service.sessions_from(client, device_id) >= cap:
-        return ApiError(Code.TOO_MANY_SESSIONS, f"{cap} sessions open from {client}, the maximum")
-    if len(service.sessions) >= service.settings.max_sessions and device_id not in service.sessions:
-        return ApiError(Code.OVERLOADED, f"{len(service.sessions)} sessions open, the maximum")
-    return None
-
-
 CLOSE_CODES = {Code.DRAINING: RESTART, Code.NOT_READY: TRY_LATER,
                Code.TOO_MANY_SESSIONS: TRY_LATER, Code.OVERLOADED: TRY_LATER}  # fmt: skip
 
@@ -162,7 +147,7 @@ async def stream(ws: WebSocket) -> None:
         return await _refuse(ws, metrics, err, POLICY)
     if not await authorized(ws, Scope.STREAM, device_id):
         return
-    refusal = _admit(ws, service, device_id)
+    refusal = service.refusal(device_id, ws.client.host if ws.client else "")
     if refusal is not None:
         return await _refuse(ws, metrics, refusal, CLOSE_CODES.get(refusal.code, POLICY))
 

@@ -26,6 +26,7 @@ from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code
 from ionet.api.metrics import Metrics
 from ionet.api.state import StateStore
+from ionet.api.stream.fairness import WindowBucket
 from ionet.api.stream.outbox import Close, Outbox
 from ionet.api.stream.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.registry import ModelRegistry
@@ -57,6 +58,7 @@ class Session:
         store: StateStore,
         checkpoint_every: int,
         client: str = "",
+        bucket: WindowBucket | None = None,
     ) -> None:
         self.id = uuid.uuid4().hex
         self.device_id = device_id
@@ -75,6 +77,7 @@ class Session:
         self.metrics = metrics
         self.outbox = Outbox(send_queue)
         self.max_inflight = max_inflight
+        self.bucket = bucket or WindowBucket(0.0, 1)  # no limit unless given one
         self.tracker: Tracker | None = None
         self.next_seq: int | None = None
         self._pending: asyncio.Queue[_Pending] = asyncio.Queue()
@@ -89,7 +92,7 @@ class Session:
     def started(self) -> bool:
         return self.tracker is not None
 
-    def start(self, hello: Hello | None, models: list[dict[str, str]]) -> None:
+    def start(self, hello: Hello | None, info: dict[str, object]) -> None:
         """Create the tracker (from the hello, else defaults) and queue the `ready` message."""
         attachment, initial = ("auto", (0.0, 0.0, 0.0)) if hello is None else (
             hello.attachment, hello.initial.as_tuple())  # fmt: skip
@@ -97,11 +100,11 @@ class Session:
             self.tracker = Tracker(self.registry, attachment, initial)
         except ValueError as err:
             raise ApiError(Code.BAD_HELLO, str(err)) from None
-        ready = {"type": "ready", "session": self.id, "models": models, "resumed": False}
+        ready = {"type": "ready", "session": self.id, **info, "resumed": False}
         self.outbox.put_control(ready)
         self._completer = asyncio.create_task(self._complete())
 
-    def resume(self, state: dict[str, Any], models: list[dict[str, str]]) -> None:
+    def resume(self, state: dict[str, Any], info: dict[str, object]) -> None:
         """Carry on from a checkpoint: `ready` says so and gives `resume_t`, then the poses
         that were computed and not yet sent. Raises ValueError on a state it cannot use."""
         if state.get("v") != STATE_VERSION or state.get("device_id") != self.device_id:
@@ -111,7 +114,7 @@ class Session:
         self.tracker = tracker
         self.outbox.dropped = int(state["dropped_poses"])
         self.outbox.put_control({
-            "type": "ready", "session": self.id, "models": models, "resumed": True,
+            "type": "ready", "session": self.id, **info, "resumed": True,
             "resume_t": state["resume_t"],
         })  # fmt: skip
         self.outbox.put_poses(unsent, time.monotonic())
@@ -178,6 +181,10 @@ class Session:
         for code, n, what in count_drops(self.metrics, before, self.tracker.counters):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
         if jobs:
+            wait = self.bucket.take(len(jobs))
+            if wait:  # faster than its share: this socket is not read meanwhile
+                self.metrics.throttled.inc(wait)
+                await asyncio.sleep(wait)
             odometry = self.registry.odometry
             futures = [self.batcher.submit(odometry(j.attachment).name, j.window) for j in jobs]
             self._pending.put_nowait(_Pending(jobs, futures, stamp))

@@ -1,10 +1,16 @@
-"""uvicorn's WebSocket protocol with small send buffers on each connection.
+"""uvicorn's WebSocket protocol with small send buffers and a patient keep-alive.
 
 A client that reads too slowly should lose its *oldest* poses (the session's send queue drops
 them). Bytes already handed to the transport or the kernel cannot be dropped, and by default
 those buffers hold megabytes, i.e. minutes of stale poses. Capping both keeps a slow
 client's backlog in the send queue, where the drop-oldest rule applies; a pose stream needs
 a couple of KiB/s, far below what even a small buffer carries.
+
+Keep-alive: a peer's pong travels behind the frames it sent before it. While the server is
+not reading a stream (it is throttled, or its windows are queued) or the peer is still
+sending, a late pong means a busy connection, not a dead one: the ping is written off and
+the next one scheduled. Only a peer that is read from and sends nothing, pong included, for a
+whole ping timeout is closed (1011).
 """
 
 from __future__ import annotations
@@ -20,11 +26,24 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
 
     class SmallSendBuffer(WebSocketsSansIOProtocol):
         def connection_made(self, transport: asyncio.BaseTransport) -> None:
+            self.heard_at = 0.0  # loop time the peer last sent anything
             sock = transport.get_extra_info("socket")
             if sock is not None:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, nbytes)
             if isinstance(transport, asyncio.WriteTransport):
                 transport.set_write_buffer_limits(high=nbytes)
             super().connection_made(transport)
+
+        def data_received(self, data: bytes) -> None:
+            self.heard_at = self.loop.time()
+            super().data_received(data)
+
+        def keepalive_timeout(self) -> None:
+            if self.read_paused or self.heard_at > self.ping_sent_at:
+                self.pong_timer = None
+                self.pending_ping_payload = None  # its pong, when it comes, is ignored
+                self.schedule_ping()
+                return
+            super().keepalive_timeout()
 
     return SmallSendBuffer
