@@ -153,3 +153,25 @@ def test_a_failing_model_fails_its_windows_only(metrics: Metrics) -> None:
         asyncio.run(go())
     finally:
         b.stop()
+
+
+def test_windows_of_a_closed_session_are_skipped_and_counted(metrics: Metrics) -> None:
+    slow = SumModel("slow", delay_s=0.2)
+    b = Batcher([slow], max_batch=2, deadline_s=0.0, metrics=metrics)
+    b.start()
+
+    async def go() -> list[float]:
+        first = b.submit("slow", window(0))  # its batch runs 0.2 s: the rest queue meanwhile
+        await asyncio.sleep(0.05)
+        gone = [b.submit("slow", window(i)) for i in range(1, 7)]
+        kept = b.submit("slow", window(7))
+        for future in gone:
+            future.cancel()  # what Session.cancel does when the connection is lost
+        return [float((await first)[0]), float((await kept)[0])]
+
+    try:
+        assert asyncio.run(go()) == [0.0, 7.0]
+    finally:
+        b.stop()
+    assert [i for batch in slow.batches for i in batch] == [0.0, 7.0]
+    assert metrics.windows_abandoned.labels(model="slow")._value.get() == 6

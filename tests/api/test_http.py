@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import shutil
 import subprocess
 import time
@@ -12,7 +13,7 @@ from pathlib import Path
 import pytest
 from test_stream_errors import closing
 
-from conftest import Server, serve
+from conftest import Server, serve, walk
 from ionet.api.drops import DROP_REASONS
 from ionet.api.errors import Code
 from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
@@ -106,15 +107,28 @@ def test_models_failing_to_load_make_the_server_unhealthy(tmp_path: Path) -> Non
         assert [m["code"] for m in got] == ["not_ready"] and code == 1013
 
 
-def test_streams_beyond_the_maximum_are_refused_1013(tmp_path: Path) -> None:
-    async def go(srv: Server) -> tuple[list[dict], int]:
+def test_streams_beyond_the_capacity_are_refused_1013_with_a_retry_hint(tmp_path: Path) -> None:
+    rows = walk("handheld", 3.0)
+
+    async def go(srv: Server) -> tuple[int, list[dict], int, int]:
         first = await connect(srv.ws, "first")
         got, code, _ = await closing(f"{srv.ws}/v1/stream?device_id=second")
         again = await connect(srv.ws, "first")  # the same device reconnecting is let in
-        await again.close()
+        await again.send(rows)  # and the admitted stream carries on
+        await again.end()
+        poses = len([m async for m in again if m["type"] == "pose"])
         await first.close()
-        return got, code
+        return int(first.ready["capacity"]), got, code, poses
 
-    with serve(tmp_path / "ionet.log", env={"IONET_MAX_SESSIONS": "1"}) as srv:
-        got, code = asyncio.run(go(srv))
-    assert [m["code"] for m in got] == ["overloaded"] and code == 1013
+    env = {"IONET_MAX_SESSIONS": "1", "IONET_RETRY_AFTER_S": "7"}
+    with serve(tmp_path / "ionet.log", env=env) as srv:
+        capacity, got, code, poses = asyncio.run(go(srv))
+        assert srv.metric("ionet_capacity_sessions") == 1
+    assert capacity == 1 and code == 1013 and poses == 30
+    assert [(m["code"], m["retry_after_s"]) for m in got] == [("overloaded", 7.0)]
+
+
+def test_capacity_defaults_to_sessions_per_core(tmp_path: Path) -> None:
+
+    with serve(tmp_path / "ionet.log", env={"IONET_SESSIONS_PER_CORE": "3"}) as srv:
+        assert srv.metric("ionet_capacity_sessions") == 3 * len(os.sched_getaffinity(0))

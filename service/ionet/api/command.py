@@ -89,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         log_config=log_config,
         ws=with_send_buffer(settings.ws_send_buffer_bytes),
+        ws_ping_interval=settings.ws_ping_interval_s,
+        ws_ping_timeout=settings.ws_ping_timeout_s,
         # The app answers oversized frames itself (frame_too_big, 1009); this hard cap only
         # keeps a runaway frame from being buffered whole.
         ws_max_size=2 * settings.max_frame_bytes,

@@ -92,7 +92,9 @@ class Service:
             return ApiError(Code.NOT_READY, self.failure or "models loading", s.retry_after_s)
         cap = s.max_sessions_per_client
         if self.sessions_from(client, device_id) >= cap:
-            return ApiError(Code.TOO_MANY_SESSIONS, f"{cap} sessions open from {client}, the maximum")
+            return ApiError(
+                Code.TOO_MANY_SESSIONS, f"{cap} sessions open from {client}, the maximum"
+            )
         if len(self.sessions) >= self.capacity and device_id not in self.sessions:
             return ApiError(
                 Code.OVERLOADED,

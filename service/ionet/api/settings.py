@@ -61,6 +61,10 @@ class Settings(BaseSettings):
     # Browser origins allowed to open streams, comma-separated (a page's own origin always
     # is); empty: the Origin header is not checked.
     allowed_origins: str = ""
+    # Keep-alive: a ping every this many seconds; a peer that is read from and sends nothing
+    # for the timeout after one is closed (1011). See api/stream/socket.py.
+    ws_ping_interval_s: float = Field(default=20.0, gt=0.0)
+    ws_ping_timeout_s: float = Field(default=20.0, gt=0.0)
     # A stream that sends no samples for this long is closed (`idle_timeout`); 0: never.
     idle_timeout_s: float = Field(default=60.0, ge=0.0)
     # Concurrent streams from one client address (behind a proxy: X-Forwarded-For).
