@@ -4,7 +4,11 @@ One asyncio loop drives all of this process's devices: each sends a 10-sample bi
 0.1 s (100 Hz), the devices' phases spread evenly over the 0.1 s period as unsynchronised
 phones would be. The frame whose first sample is stride k's last one completes that stride, so
 its send time is matched with the pose whose `t` is that sample's time; latency is the pose's
-arrival minus that send. Run by `benchmarks.stream_load`, one process or several:
+arrival minus that send. A device with `speed` k sends its frames k times as fast (a replay,
+or a careless client), on a task of its own so that its back-pressure holds up no other
+device. Devices the server refuses are counted with the time the refusal took. `attacks`
+open extra connections that each send one hostile frame (`benchmarks.overload`). Figures are
+given per device `tag`. Run by `benchmarks.stream_load`, one process or several:
 
     python -m benchmarks.loadgen CONFIG.json
 """
@@ -12,6 +16,7 @@ arrival minus that send. Run by `benchmarks.stream_load`, one process or several
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import resource
 import struct
@@ -40,10 +45,14 @@ class Device:
     sent: np.ndarray  # monotonic send time per frame (NaN: not sent)
     received: np.ndarray  # monotonic pose arrival per frame (NaN: none)
     blob: bytes = b""  # records.tobytes(), sliced per frame
+    speed: float = 1.0
+    tag: str = "device"
     ws: object | None = None
     errors: Counter[str] = field(default_factory=Counter)
     closed: str = ""
     unmatched: int = 0
+    refused: str = ""  # the error code of a refusal at connect
+    refused_after: float = 0.0  # seconds from connecting to the refusal
 
 
 def device_records(source: np.ndarray, offset: int, n_samples: int) -> np.ndarray:
@@ -86,24 +95,67 @@ async def _receive(dev: Device) -> None:
         dev.closed = f"{err.rcvd.code if err.rcvd else '-'} {err.rcvd.reason if err.rcvd else ''}"
 
 
-async def _open(url: str, dev: Device, hello: dict, gate: asyncio.Semaphore) -> None:
+async def _connect(url: str):  # type: ignore[no-untyped-def]
     from websockets.asyncio.client import connect
 
+    return await connect(
+        url, compression=None, proxy=None, open_timeout=30, ping_interval=None,
+        close_timeout=5, max_queue=None,
+    )  # fmt: skip
+
+
+async def _open(url: str, dev: Device, hello: dict, gate: asyncio.Semaphore) -> None:
     async with gate:
-        ws = await connect(
-            f"{url}?device_id={dev.id}", compression=None, proxy=None, open_timeout=30,
-            ping_interval=None, close_timeout=5, max_queue=None,
-        )  # fmt: skip
+        start = time.monotonic()
+        ws = await _connect(f"{url}?device_id={dev.id}")
     await ws.send(json.dumps(hello))
     reply = json.loads(await asyncio.wait_for(ws.recv(), 30))
+    if reply.get("type") == "error":  # refused at admission: counted, not streamed
+        dev.refused, dev.refused_after = str(reply.get("code")), time.monotonic() - start
+        await ws.close()
+        return
     if reply.get("type") != "ready":
         raise RuntimeError(f"{dev.id}: expected a ready message, got {reply}")
     dev.ws = ws
 
 
+async def _send_fast(dev: Device, t0: float, n_frames: int) -> None:
+    """A device sending `speed` times real time, as far as the server reads it."""
+    for k in range(n_frames):
+        delay = t0 + dev.phase + k * PERIOD / dev.speed - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        if dev.closed or dev.ws is None:
+            return
+        dev.sent[k] = time.monotonic()
+        try:
+            await dev.ws.send(frame_bytes(dev, k))  # type: ignore[attr-defined]
+        except Exception as err:
+            dev.closed = dev.closed or repr(err)
+            return
+
+
+async def _attack(url: str, spec: dict, t0: float, out: dict) -> None:
+    """One connection that sends `spec["frame"]` (hex) at t0 + at_s; what came back."""
+    await asyncio.sleep(max(0.0, t0 + float(spec["at_s"]) - time.monotonic()))
+    ws = await _connect(f"{url}?device_id={spec['id']}")
+    await ws.send(json.dumps({"type": "hello"}))
+    await ws.recv()
+    await ws.send(bytes.fromhex(spec["frame"]))
+    codes: Counter[str] = Counter()
+    with contextlib.suppress(Exception):
+        async for raw in ws:
+            msg = json.loads(raw)
+            codes[str(msg.get("code", msg.get("type")))] += 1
+            if sum(codes.values()) >= 1000:
+                break
+    await ws.close()
+    out[spec["id"]] = {"close": ws.close_code, "messages": dict(codes)}
+
+
 async def _send_all(devices: list[Device], t0: float, n_frames: int) -> np.ndarray:
-    """Send every device's frames on schedule; returns how late each send was [s]."""
-    order = sorted(devices, key=lambda d: d.phase)
+    """Send every real-time device's frames on schedule; returns how late each send was [s]."""
+    order = sorted((d for d in devices if d.speed == 1.0), key=lambda d: d.phase)
     lag = np.full((len(order), n_frames), np.nan)
     for k in range(n_frames):
         for j, dev in enumerate(order):
@@ -132,9 +184,12 @@ async def run(config: dict) -> dict:
     devices = []
     for spec in config["devices"]:
         src = srcs[spec["source"] % len(srcs)]
+        speed = float(spec.get("speed", 1.0))
+        n = int(n_frames * speed)
         devices.append(Device(
-            spec["id"], device_records(src, int(spec["offset"]), n_frames * FRAME),
-            float(spec["phase"]), np.full(n_frames, np.nan), np.full(n_frames, np.nan),
+            spec["id"], device_records(src, int(spec["offset"]), n * FRAME),
+            float(spec["phase"]), np.full(n, np.nan), np.full(n, np.nan), speed=speed,
+            tag=spec.get("tag", "device"),
         ))  # fmt: skip
         devices[-1].blob = devices[-1].records.tobytes()
     hello = {"type": "hello", "attachment": config.get("attachment", "auto")}
@@ -143,16 +198,41 @@ async def run(config: dict) -> dict:
         asyncio.gather(*(_open(config["url"], d, hello, gate) for d in devices)),
         max(5.0, t0 - time.monotonic()),
     )
-    receivers = [asyncio.create_task(_receive(d)) for d in devices]
+    receivers = [asyncio.create_task(_receive(d)) for d in devices if d.ws is not None]
+    fast = [asyncio.create_task(_send_fast(d, t0, len(d.sent))) for d in devices if d.speed != 1]
+    attacked: dict = {}
+    attacks = [asyncio.create_task(_attack(config["url"], a, t0, attacked))
+               for a in config.get("attacks", [])]  # fmt: skip
     lag = await _send_all(devices, t0, n_frames)
+    for task in fast:
+        task.cancel()
+    if attacks:
+        await asyncio.wait(attacks, timeout=10)
     await asyncio.sleep(1.0)  # the last poses
     await asyncio.gather(*(d.ws.close() for d in devices if d.ws is not None),  # type: ignore[attr-defined]
                          return_exceptions=True)  # fmt: skip
     await asyncio.wait(receivers, timeout=10)
 
     lo, hi = t0 + warmup, t0 + warmup + measure
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    lag_in = lag[:, int(warmup / PERIOD) :]
+    tags = sorted({d.tag for d in devices})
+    return {
+        "by_tag": {
+            tag: _figures([d for d in devices if d.tag == tag], lo, hi, measure) for tag in tags
+        },
+        "attacks": attacked,
+        "send_lag_p99": float(np.nanpercentile(lag_in, 99)) if np.isfinite(lag_in).any() else 0,
+        "send_lag_max": float(np.nanmax(lag_in)) if np.isfinite(lag_in).any() else 0.0,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+    }
+
+
+def _figures(devices: list[Device], lo: float, hi: float, measure: float) -> dict:
+    """Rates and latencies in the measured window [lo, hi) of the admitted `devices`."""
     rates, latencies, lost, expected = [], [], 0, 0
-    for d in devices:
+    admitted = [d for d in devices if not d.refused]
+    for d in admitted:
         in_window = (d.received >= lo) & (d.received < hi)
         rates.append(float(np.count_nonzero(in_window)) / measure)
         sent_in = (d.sent >= lo) & (d.sent < hi)
@@ -161,23 +241,21 @@ async def run(config: dict) -> dict:
         lost += int(np.count_nonzero(np.isnan(lat)))
         expected += len(lat)
         latencies.append(lat[~np.isnan(lat)])
-    usage = resource.getrusage(resource.RUSAGE_SELF)
     errors: Counter[str] = Counter()
-    for d in devices:
+    for d in admitted:
         errors.update(d.errors)
-    lag_in = lag[:, int(warmup / PERIOD) :]
+    refused = [d for d in devices if d.refused]
     return {
         "rates": rates,
         "latencies": np.concatenate(latencies).tolist() if latencies else [],
         "lost": lost,
         "expected": expected,
-        "unmatched": sum(d.unmatched for d in devices),
-        "closed": sum(1 for d in devices if d.closed),
-        "close_reasons": dict(Counter(d.closed[:80] for d in devices if d.closed)),
+        "unmatched": sum(d.unmatched for d in admitted),
+        "closed": sum(1 for d in admitted if d.closed),
+        "close_reasons": dict(Counter(d.closed[:80] for d in admitted if d.closed)),
         "errors": dict(errors),
-        "send_lag_p99": float(np.nanpercentile(lag_in, 99)) if np.isfinite(lag_in).any() else 0,
-        "send_lag_max": float(np.nanmax(lag_in)) if np.isfinite(lag_in).any() else 0.0,
-        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "refused": dict(Counter(d.refused for d in refused)),
+        "refused_after_max": max((d.refused_after for d in refused), default=0.0),
     }
 
 

@@ -238,7 +238,30 @@ class Step:
     close_reasons: dict[str, int] = field(default_factory=dict)
     errors: dict[str, float] = field(default_factory=dict)
     dropped: dict[str, float] = field(default_factory=dict)
+    refused: dict[str, int] = field(default_factory=dict)  # devices refused at admission
+    refused_after_max_s: float = 0.0  # the slowest refusal
+    others: dict[str, dict] = field(default_factory=dict)  # other device tags' figures
+    attacks: dict[str, dict] = field(default_factory=dict)
+    server_rss_before_mb: float = math.nan
     passed: bool = False
+
+
+def summarise(parts: list[dict]) -> dict:
+    """One tag's figures merged over the load generators."""
+    rates = [r for part in parts for r in part["rates"]]
+    lat = np.array([x for part in parts for x in part["latencies"]]) * 1000.0
+    pct = np.percentile(lat, [50, 95, 99]) if len(lat) else [math.nan] * 3
+    return {
+        "devices": len(rates), "rate_min": min(rates, default=0.0),
+        "rate_median": float(np.median(rates)) if rates else 0.0,
+        "p50_ms": float(pct[0]), "p95_ms": float(pct[1]), "p99_ms": float(pct[2]),
+        "max_ms": float(lat.max()) if len(lat) else math.nan,
+        "lost": sum(p["lost"] for p in parts), "expected": sum(p["expected"] for p in parts),
+        "closed": sum(p["closed"] for p in parts),
+        "close_reasons": merge_counts(p["close_reasons"] for p in parts),
+        "refused": merge_counts(p["refused"] for p in parts),
+        "refused_after_max_s": max((p["refused_after_max"] for p in parts), default=0.0),
+    }  # fmt: skip
 
 
 def run_step(
@@ -250,8 +273,13 @@ def run_step(
     work: Path,
     ceiling: ceiling_mod.Ceiling | None,
     profiler: Profiler | None = None,
+    extra: list[dict] | None = None,
+    attacks: list[dict] | None = None,
 ) -> Step:
+    """N real-time devices (tag `device`) and, from the first generator, `extra` device specs
+    (their own tags, e.g. a fast sender) and `attacks` (benchmarks.loadgen)."""
     wait_idle(server.base)
+    rss_before = rss_bytes(server.pid) / 2**20 if server.pid else math.nan
     ws_url = "ws" + server.base.removeprefix("http") + "/v1/stream"
     ramp = 3.0 + n / 40.0
     t0 = time.monotonic() + ramp
@@ -263,8 +291,11 @@ def run_step(
              "offset": (i // n_sources) * 997 + 50 * i, "phase": (i / n) * 0.1}
             for i in range(g, n, procs)
         ]  # fmt: skip
+        if g == 0:
+            devs += extra or []
         cfg = {
             "url": ws_url, "sources": str(sources_npz), "devices": devs, "t0": t0,
+            "attacks": attacks if g == 0 and attacks else [],
             "warmup_s": args.warmup, "measure_s": args.measure, "attachment": args.attachment,
             "result": str(work / f"gen-{n}-{g}.json"),
         }  # fmt: skip
@@ -297,9 +328,9 @@ def run_step(
             raise RuntimeError(f"load generator {g} failed at N={n} (exit {rc})")
         results.append(json.loads((work / f"gen-{n}-{g}.json").read_text()))
 
-    rates = np.array([r for res in results for r in res["rates"]])
-    lat = np.array([x for res in results for x in res["latencies"]]) * 1000.0
-    pct = np.percentile(lat, [50, 95, 99]) if len(lat) else [math.nan] * 3
+    tags = {t for res in results for t in res["by_tag"]}
+    figures = {t: summarise([r["by_tag"][t] for r in results if t in r["by_tag"]]) for t in tags}
+    main = figures.pop("device")
     windows = delta(before, after, "ionet_windows_total", "model")
     mix = {m: v for m, v in windows.items() if v > 0}
     bsum = sum(delta(before, after, "ionet_batch_size_sum", "model").values())
@@ -309,16 +340,21 @@ def run_step(
         ceil_n = ceiling.devices(mix, with_classifier=args.attachment == "auto")
     step = Step(
         devices=n,
-        rate_min=float(rates.min()) if len(rates) else 0.0,
-        rate_median=float(np.median(rates)) if len(rates) else 0.0,
-        p50_ms=float(pct[0]),
-        p95_ms=float(pct[1]),
-        p99_ms=float(pct[2]),
-        max_ms=float(lat.max()) if len(lat) else math.nan,
-        lost=sum(r["lost"] for r in results),
-        expected=sum(r["expected"] for r in results),
-        closed=sum(r["closed"] for r in results),
-        close_reasons=merge_counts(r["close_reasons"] for r in results),
+        rate_min=main["rate_min"],
+        rate_median=main["rate_median"],
+        p50_ms=main["p50_ms"],
+        p95_ms=main["p95_ms"],
+        p99_ms=main["p99_ms"],
+        max_ms=main["max_ms"],
+        lost=main["lost"],
+        expected=main["expected"],
+        closed=main["closed"],
+        close_reasons=main["close_reasons"],
+        refused=main["refused"],
+        refused_after_max_s=main["refused_after_max_s"],
+        others=figures,
+        attacks={k: v for r in results for k, v in r.get("attacks", {}).items()},
+        server_rss_before_mb=rss_before,
         server_cpu=cpu["server"],
         loadgen_cpu=sum(v for k, v in cpu.items() if k.startswith("gen")),
         machine_cpu=cpu["machine"],
@@ -352,6 +388,11 @@ def run_step(
         f"other {step.other_cpu:5.1f}%  batch {step.batch_mean:5.1f}  "
         f"{'PASS' if step.passed else 'FAIL'}"
     )
+    if step.refused:
+        log(f"  refused at admission: {step.refused} (slowest {step.refused_after_max_s:.2f} s)")
+    for tag, fig in step.others.items():
+        log(f"  {tag}: {fig['devices']} device(s), p99 {fig['p99_ms']:.1f} ms, "
+            f"rate min {fig['rate_min']:.2f}")  # fmt: skip
     if step.closed:
         log(f"  {step.closed} connection(s) closed early: {step.close_reasons}")
     if step.errors:
@@ -413,17 +454,18 @@ def markdown(steps: list[Step], ceiling: ceiling_mod.Ceiling | None, meta: dict)
         f"{meta['gen_procs']} load-generator process(es); {meta['cpus']} CPUs; "
         f"background load before the run {meta['background_cpu']:.0f} % of one core.",
         "",
-        "| N | poses/s min | poses/s median | p50 ms | p95 ms | p99 ms | lost % | server p99 ms "
-        "| mean batch | server CPU % | loadgen CPU % | other CPU % | ceiling N | N / ceiling "
-        "| pass |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|",
+        "| N | refused | poses/s min | poses/s median | p50 ms | p95 ms | p99 ms | lost % "
+        "| server p99 ms | mean batch | server CPU % | loadgen CPU % | other CPU % | ceiling N "
+        "| N / ceiling | pass |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|",
     ]
     for s in steps:
         ratio = (
             s.devices / s.ceiling_devices if s.ceiling_devices == s.ceiling_devices else math.nan
         )
         lines.append(
-            f"| {s.devices} | {fmt(s.rate_min, '.2f')} | {fmt(s.rate_median, '.2f')} "
+            f"| {s.devices} | {sum(s.refused.values())} "
+            f"| {fmt(s.rate_min, '.2f')} | {fmt(s.rate_median, '.2f')} "
             f"| {fmt(s.p50_ms)} | {fmt(s.p95_ms)} | {fmt(s.p99_ms)} "
             f"| {fmt(100 * s.lost / max(s.expected, 1), '.1f')} | {fmt(s.server_p99_ms)} "
             f"| {fmt(s.batch_mean)} | {fmt(s.server_cpu, '.0f')} | {fmt(s.loadgen_cpu, '.0f')} "

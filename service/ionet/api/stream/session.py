@@ -35,6 +35,8 @@ from ionet.core.tracker import Pose, Tracker, WindowJob
 log = logging.getLogger(__name__)
 # Longest wait for a session's windows in flight before a checkpoint is given up.
 SETTLE_TIMEOUT_S = 10.0
+# Samples of a frame pushed through the tracker at a time (20 strides at 100 Hz).
+SLICE = 200
 RESTART, REPLACED_CLOSE = 1012, 1008
 STATE_VERSION = 1
 
@@ -161,11 +163,12 @@ class Session:
         self.tracker = Tracker.from_state(state, self.registry)
 
     async def push(self, imu: Imu) -> None:
-        """Feed a frame's samples; waits while too many of this session's windows are queued."""
+        """Feed a frame's samples, `SLICE` at a time; waits while this session is over its
+        share or has too many windows queued (its socket is not read meanwhile)."""
         assert self.tracker is not None
         if self._since_checkpoint >= self.checkpoint_every:
             await self.checkpoint()
-        stamp = self.last_active = time.monotonic()
+        self.last_active = time.monotonic()
         self._check_seq(imu.seq)
         self.metrics.samples.inc(len(imu.t))
         t, x = imu.t, imu.x
@@ -177,21 +180,30 @@ class Session:
             self.report(ApiError(Code.OUT_OF_RANGE, what))
             t, x = t[~bad], x[~bad]
         before = self.tracker.counters
-        jobs = self.tracker.push(t, x)
+        # The tracker is chunk-invariant, so slicing changes no pose; it bounds the time the
+        # event loop spends on one frame, however large, between other devices' frames.
+        for lo in range(0, len(t), SLICE):
+            jobs = self.tracker.push(t[lo : lo + SLICE], x[lo : lo + SLICE])
+            if jobs:
+                await self._submit(jobs)
+            if self.outbox.closing or self.draining:
+                break  # the rest is resent after `resume_t` or never wanted
         for code, n, what in count_drops(self.metrics, before, self.tracker.counters):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
-        if jobs:
-            wait = self.bucket.take(len(jobs))
-            if wait:  # faster than its share: this socket is not read meanwhile
-                self.metrics.throttled.inc(wait)
-                await asyncio.sleep(wait)
-            odometry = self.registry.odometry
-            futures = [self.batcher.submit(odometry(j.attachment).name, j.window) for j in jobs]
-            self._pending.put_nowait(_Pending(jobs, futures, stamp))
-            self._inflight += len(jobs)
-            if self._inflight >= self.max_inflight:
-                self._room.clear()
-                await self._room.wait()
+
+    async def _submit(self, jobs: list[WindowJob]) -> None:
+        wait = self.bucket.take(len(jobs))
+        if wait:  # faster than its share: this socket is not read meanwhile
+            self.metrics.throttled.inc(wait)
+            await asyncio.sleep(wait)
+        stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
+        odometry = self.registry.odometry
+        futures = [self.batcher.submit(odometry(j.attachment).name, j.window) for j in jobs]
+        self._pending.put_nowait(_Pending(jobs, futures, stamp))
+        self._inflight += len(jobs)
+        if self._inflight >= self.max_inflight:
+            self._room.clear()
+            await self._room.wait()
 
     async def _complete(self) -> None:
         """Integrate model outputs in job order and queue the poses; the session's task."""
