@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ionet.core.readers.discover import find_recordings
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.resample import (
     MAX_GAP_S,
+    MIN_RATE_HZ,
     Chunk,
     Resampler,
     resample,
@@ -46,7 +50,8 @@ streams = st.builds(
     messy_stream,
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(1, 600),
-    rate=st.floats(50, 200),
+    # Phone rates, and rates sparse enough to run out of grid credit.
+    rate=st.one_of(st.floats(50, 200), st.floats(3, 30)),
     jitter=st.floats(0, 0.4),
     t_start=st.sampled_from([0.0, 12345.678, 1.7e9]),
     p_bad=st.sampled_from([0.0, 0.02, 0.2]),
@@ -77,7 +82,27 @@ def counters(r: Resampler) -> tuple[int, ...]:
         r.dropped_out_of_order,
         r.dropped_nonfinite,
         r.segments,
+        r.gaps_sparse,
     )
+
+
+def reference_starts(accepted: np.ndarray, rate: float) -> list[int]:
+    """Segment starts by the documented rules, one sample and one grid point at a time."""
+    per = math.ceil(rate / MIN_RATE_HZ)
+    burst = max(math.floor(MAX_GAP_S * rate) + 1, per)
+    credit, starts, t0, k = burst, [], 0.0, 0
+    for i, ti in enumerate(accepted.tolist()):
+        credit = min(credit + per, burst)
+        if i > 0 and ti - accepted[i - 1] <= MAX_GAP_S:
+            n = 0
+            while t0 + (k + n) / rate <= ti:
+                n += 1
+            if n <= credit:
+                credit, k = credit - n, k + n
+                continue
+        starts.append(i)
+        t0, k, credit = ti, 1, credit - 1
+    return starts
 
 
 @FAST
@@ -98,6 +123,7 @@ def test_stream_equals_batch_bit_for_bit(
     one = Resampler()
     one.push(t, x)
     assert counters(one) == counters(r)
+    assert one.state_dict() == r.state_dict()  # the grid credit included
 
 
 @FAST
@@ -132,7 +158,7 @@ def test_grid_is_exactly_uniform_and_anchored_within_each_segment(
     chunks = resample(t, x, rate_hz=rate)
     ok = t[np.isfinite(t) & np.isfinite(x).all(axis=1)]
     accepted = ok[ok > np.maximum.accumulate(np.concatenate([[-np.inf], ok[:-1]]))]
-    breaks = np.flatnonzero(np.diff(accepted) > MAX_GAP_S) + 1
+    breaks = [i for i in reference_starts(accepted, rate) if i > 0]
     segments = np.split(accepted, breaks) if len(accepted) else []
     assert len(chunks) == len(segments)
     for c, seg in zip(chunks, segments, strict=True):
@@ -230,3 +256,93 @@ def test_invalid_arguments_are_refused() -> None:
     with pytest.raises(ValueError, match=r"\[3, 6\]"):
         Resampler().push(np.zeros(3), np.zeros((3, 5)))
     assert Resampler().push(np.zeros(0), np.zeros((0, 6))) == []
+
+
+def grid_points(chunks: list[Chunk]) -> int:
+    return sum(len(c.t) for c in chunks)
+
+
+@FAST
+@given(
+    steps=st.lists(st.floats(0.001, MAX_GAP_S), min_size=1, max_size=400),
+    cuts=st.lists(st.integers(0, 10_000), max_size=20),
+)
+def test_grid_points_per_sample_are_bounded_however_the_steps_are_spaced(
+    steps: list[float], cuts: list[int]
+) -> None:
+    t = 100.0 + np.cumsum(steps)
+    x = np.zeros((len(t), 6))
+    r = Resampler()
+    bound = r.burst + r.per_sample * len(t)
+    bounds = [0, *sorted(c % (len(t) + 1) for c in cuts), len(t)]
+    made = 0
+    for lo, hi in itertools.pairwise(bounds):
+        n = grid_points(r.push(t[lo:hi], x[lo:hi]))
+        assert n <= r.burst + r.per_sample * (hi - lo)  # per push (a frame, a request)
+        made += n
+    assert made <= bound
+    assert r.segments == len(reference_starts(t, 100.0))
+    assert grid_points(resample(t, x)) == made
+
+
+def test_the_amplifying_frame_no_longer_amplifies() -> None:
+    # 1000 samples 0.24 s apart: under the seconds rule alone, 24 grid points each.
+    t = np.arange(1000) * 0.24
+    r = Resampler()
+    made = grid_points(r.push(t, np.zeros((1000, 6))))
+    assert r.per_sample == 5 and r.burst == 26
+    assert made <= 26 + 5 * 1000 < 24 * 999
+    assert r.gaps_sparse > 700 and r.segments == r.gaps_sparse + 1
+
+
+@pytest.mark.parametrize(("rate", "sparse"), [(20.0, False), (25.0, False), (19.0, True)])
+def test_input_at_the_minimum_rate_is_always_bridged(rate: float, sparse: bool) -> None:
+    t = np.arange(1200) / rate
+    r = Resampler()
+    chunks = r.push(t, np.zeros((1200, 6)))
+    assert (r.gaps_sparse > 0) == sparse
+    if not sparse:
+        assert r.segments == 1 and chunks[0].t[-1] == pytest.approx(t[-1], abs=0.01)
+
+
+def test_credit_is_capped_in_long_regular_runs() -> None:
+    # 2 s at 100 Hz then two 0.2 s steps: the first is bridged from the capped credit, which
+    # leaves too little for the second, however the samples are split.
+    t = np.concatenate([np.arange(200) / 100.0, 1.99 + np.array([0.2, 0.4])])
+    x = np.tile(t[:, None], (1, 6))
+    batch = Resampler()
+    whole = by_segment(batch.push(t, x))
+    assert (batch.segments, batch.gaps_sparse) == (2, 1)
+    assert reference_starts(t, 100.0) == [0, 201]
+    one_by_one = Resampler()
+    streamed = by_segment(push_in_chunks(one_by_one, t, x, list(range(len(t)))))
+    assert whole.keys() == streamed.keys()
+    assert all(np.array_equal(whole[k][1], streamed[k][1]) for k in whole)
+    assert one_by_one.state_dict() == batch.state_dict()
+
+
+def test_checkpoints_from_before_the_credit_load_with_full_credit() -> None:
+    r = Resampler()
+    r.push(np.arange(50) / 100.0, np.zeros((50, 6)))
+    old = r.state_dict()
+    for key in ("gaps_sparse", "min_rate_hz", "credit"):
+        del old[key]
+    resumed = Resampler.from_state(old)
+    assert resumed.state_dict() == {**r.state_dict(), "credit": r.burst}
+    assert grid_points(resumed.push(np.array([0.49 + MAX_GAP_S]), np.zeros((1, 6)))) == 25
+
+
+def test_real_recordings_are_untouched_by_the_grid_credit(data_root: Path) -> None:
+    """Every recording of every dataset, as `ionet evaluate` reads it: the same grid and
+    segments with the credit rule as without it (a minimum rate too low ever to bind)."""
+    datasets = sorted(p for p in data_root.iterdir() if p.is_dir())
+    assert datasets
+    for root in datasets:
+        recordings = find_recordings(root)
+        assert recordings, root
+        for rec in recordings:
+            ruled, free = Resampler(), Resampler(min_rate_hz=1e-9)
+            a, b = ruled.push(rec.t, rec.imu), free.push(rec.t, rec.imu)
+            assert ruled.gaps_sparse == 0 and ruled.segments == free.segments, rec.name
+            assert [c.segment for c in a] == [c.segment for c in b], rec.name
+            assert all(np.array_equal(p.t, q.t) and np.array_equal(p.x, q.x) for p, q in zip(a, b))

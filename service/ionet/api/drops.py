@@ -27,4 +27,9 @@ def count_drops(
             metrics.samples_dropped.labels(reason=reason).inc(n)
             found.append((code, n, what))
     metrics.attachment_switches.inc(after["attachment_switches"] - before["attachment_switches"])
+    # Not a drop (the samples are used, a new segment starts) and not sent as a message: the
+    # counters of `end` and of a REST answer carry it.
+    gaps = after["gaps_sparse"] - before["gaps_sparse"]
+    if gaps:
+        metrics.errors.labels(code=Code.SPARSE_GAP).inc(gaps)
     return found

@@ -15,6 +15,7 @@ class Code(StrEnum):
     TIME_BACKWARDS = "time_backwards"
     DUPLICATE_TIME = "duplicate_time"
     SEQ_GAP = "seq_gap"
+    SPARSE_GAP = "sparse_gap"
     OUT_OF_RANGE = "out_of_range"
     # End a stream (close code in docs/protocol.md).
     BAD_DEVICE_ID = "bad_device_id"

@@ -7,6 +7,14 @@ Rules (they make streaming bit-identical to batch however the samples are split 
   or as out of order (earlier time). Every drop is counted.
 * A step between consecutive accepted samples longer than `max_gap_s` starts a new segment:
   no motion is invented across a gap, and callers restart windowing on a new segment id.
+* A step that would create more grid points than the grid credit holds starts a new segment
+  too (a *sparse gap*). Each accepted sample earns `per_sample` = ceil(rate_hz / min_rate_hz)
+  grid points of credit, held up to `burst` = floor(max_gap_s * rate_hz) + 1 (the most grid
+  points a step of max_gap_s can make); each grid point costs one, a segment's first point
+  included. So no push of N samples creates more than `burst` + `per_sample` * N grid points,
+  whatever their times: samples 0.24 s apart no longer make 24 grid points each. Input at
+  min_rate_hz or faster is always bridged, a rested credit bridges any step the seconds rule
+  does, and real recordings (dropouts up to max_gap_s now and then) never run short.
 * Each segment has its own grid g_k = t0 + k / rate_hz, from an integer k and the segment's
   first sample t0, so no float error accumulates along the grid. Grid points are emitted up to
   the latest accepted sample. A grid point that coincides with a sample takes that sample;
@@ -25,6 +33,7 @@ device rate; and it is ill-defined on jittery, non-uniform input without a secon
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -39,6 +48,11 @@ RATE_HZ = 100.0
 # ordinary jitter never triggers it.
 MAX_GAP_S = 0.25
 CHANNELS = 6
+# Slowest sustained input always bridged: each sample earns 100 / 20 = 5 grid points of
+# credit. Phones deliver 50-200 Hz; 20 Hz leaves room for a device that batches or drops.
+MIN_RATE_HZ = 20.0
+# Runs of samples shorter than this are walked in Python: numpy's per-call cost is larger.
+_VECTOR_RUN = 32
 
 
 @dataclass
@@ -54,11 +68,16 @@ class Resampler:
     """Incremental resampler; `push` returns the grid samples that each chunk completes.
 
     Counters: `accepted`, `dropped_duplicate`, `dropped_out_of_order`, `dropped_nonfinite`,
-    `segments` (segments started; gaps = segments - 1).
+    `segments` (segments started; gaps = segments - 1), `gaps_sparse` (of those gaps, the ones
+    started for lack of grid credit).
     """
 
     def __init__(
-        self, rate_hz: float = RATE_HZ, max_gap_s: float = MAX_GAP_S, channels: int = CHANNELS
+        self,
+        rate_hz: float = RATE_HZ,
+        max_gap_s: float = MAX_GAP_S,
+        channels: int = CHANNELS,
+        min_rate_hz: float = MIN_RATE_HZ,
     ) -> None:
         if not (np.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
@@ -66,14 +85,21 @@ class Resampler:
             raise ValueError(f"max_gap_s must be positive, got {max_gap_s}")
         if channels < 1:
             raise ValueError(f"channels must be at least 1, got {channels}")
+        if not (np.isfinite(min_rate_hz) and 0 < min_rate_hz <= rate_hz):
+            raise ValueError(f"min_rate_hz must be in (0, rate_hz], got {min_rate_hz}")
         self.rate_hz = float(rate_hz)
         self.max_gap_s = float(max_gap_s)
         self.channels = int(channels)
+        self.min_rate_hz = float(min_rate_hz)
+        self.per_sample = math.ceil(self.rate_hz / self.min_rate_hz)
+        self.burst = max(math.floor(self.max_gap_s * self.rate_hz) + 1, self.per_sample)
         self.accepted = 0
         self.dropped_duplicate = 0
         self.dropped_out_of_order = 0
         self.dropped_nonfinite = 0
         self.segments = 0
+        self.gaps_sparse = 0
+        self._credit = self.burst  # grid points the next steps may still create
         # Current segment: grid anchor, next grid index to emit, last accepted sample.
         self._t0 = 0.0
         self._k_next = 0
@@ -109,11 +135,9 @@ class Resampler:
             return []
         self.accepted += len(t)
 
-        # Split the accepted rows where a gap opens (including a gap after the previous chunk).
-        before = np.concatenate([[np.nan if self._last_t is None else self._last_t], t[:-1]])
-        starts = np.flatnonzero(~(t - before <= self.max_gap_s))
-        new_segment = set(starts.tolist())
-        bounds = [0, *starts[starts > 0].tolist(), len(t)]
+        starts, ends = self._plan(t)
+        new_segment = set(starts)
+        bounds = [0, *(i for i in starts if i > 0), len(t)]
         chunks: list[Chunk] = []
         for lo, hi in itertools.pairwise(bounds):
             if lo in new_segment:
@@ -123,24 +147,80 @@ class Resampler:
             else:  # continues the open segment: its last sample brackets the first new points
                 ts = np.concatenate([[self._last_t], t[lo:hi]])
                 xs = np.vstack([self._last_x, x[lo:hi]])
-            chunk = self._emit(ts, xs)
+            chunk = self._emit(ts, xs, int(ends[hi - 1]))
             if chunk is not None:
                 chunks.append(chunk)
             self._last_t, self._last_x = float(ts[-1]), xs[-1].copy()
         return chunks
 
-    def _emit(self, ts: np.ndarray, xs: np.ndarray) -> Chunk | None:
-        """Grid points from `_k_next` up to ts[-1], interpolated within ts (increasing)."""
-        # Estimate how many grid points ts[-1] reaches, one spare for rounding; the exact grid
-        # formula, not the estimate, decides which are emitted.
-        first = self._t0 + self._k_next / self.rate_hz
-        n = max(int(np.floor((ts[-1] - first) * self.rate_hz)) + 2, 0)
-        k = np.arange(self._k_next, self._k_next + n, dtype=np.int64)
-        g = self._t0 + k.astype(np.float64) / self.rate_hz
-        g = g[g <= ts[-1]]
-        if len(g) == 0:
+    def _plan(self, t: np.ndarray) -> tuple[list[int], np.ndarray]:
+        """Where segments start among accepted times t (increasing, after `_last_t`), and the
+        grid count of each sample's segment up to it; spends and earns the credit, counts
+        sparse gaps.
+
+        Sample by sample: credit a = min(credit + per_sample, burst); a segment start costs 1,
+        a step that creates n grid points costs n, and n > a makes it a segment start. A step
+        short enough that n <= per_sample <= a cannot be a gap, so long runs of such steps
+        are taken at once: credit_j = min(credit_{j-1} + per_sample, burst) - n_j composes to
+        S_m + min(credit, min_j(burst - n_j - S_j)), S_j the running sum of per_sample - n_j.
+        """
+        per, burst, rate = self.per_sample, self.burst, self.rate_hz
+        ends = np.empty(len(t), dtype=np.int64)
+        prev = np.concatenate([[np.nan if self._last_t is None else self._last_t], t[:-1]])
+        dt = t - prev
+        # May create more than `per` grid points (or opens a time gap, or has no predecessor).
+        special = ~(dt * rate <= per - 0.5) | (dt > self.max_gap_s)
+        starts: list[int] = []
+        t0, k, credit = self._t0, self._k_next, self._credit
+        i, n_all = 0, len(t)
+        while i < n_all:
+            if not special[i]:  # a run of short steps, all bridged
+                j = i + 1
+                while j < n_all and not special[j] and j - i < _VECTOR_RUN:
+                    j += 1
+                if j - i == _VECTOR_RUN:  # long: find its end and take it at once
+                    nxt = np.flatnonzero(special[j:])
+                    j = j + int(nxt[0]) if len(nxt) else n_all
+                    counts = _grid_counts(t0, t[i:j], rate)
+                    steps = np.diff(counts, prepend=k)
+                    s = np.cumsum(per - steps)
+                    credit = int(s[-1] + min(credit, int((burst - steps - s).min())))
+                    ends[i:j] = counts
+                    k = int(counts[-1])
+                else:
+                    for q in range(i, j):
+                        kq = _grid_count(t0, float(t[q]), rate)
+                        credit = min(credit + per, burst) - (kq - k)
+                        ends[q] = k = kq
+                i = j
+                continue
+            ti = float(t[i])
+            credit = min(credit + per, burst)
+            gap = not dt[i] <= self.max_gap_s  # NaN (no predecessor) is a gap
+            if not gap:
+                ki = _grid_count(t0, ti, rate)
+                if ki - k > credit:
+                    gap = True
+                    self.gaps_sparse += 1
+                else:
+                    credit -= ki - k
+                    k = ki
+            if gap:
+                starts.append(i)
+                t0, k = ti, 1
+                credit -= 1
+            ends[i] = k
+            i += 1
+        self._credit = credit
+        return starts, ends
+
+    def _emit(self, ts: np.ndarray, xs: np.ndarray, k_end: int) -> Chunk | None:
+        """Grid points `_k_next` .. k_end - 1 (those up to ts[-1]), interpolated within ts."""
+        if k_end <= self._k_next:
             return None
-        self._k_next += len(g)
+        k = np.arange(self._k_next, k_end, dtype=np.int64)
+        g = self._t0 + k.astype(np.float64) / self.rate_hz
+        self._k_next = k_end
         hi = np.searchsorted(ts, g, side="left")  # first sample at or after each grid point
         lo = np.maximum(hi - 1, 0)
         exact = ts[hi] == g
@@ -161,6 +241,9 @@ class Resampler:
             "dropped_out_of_order": self.dropped_out_of_order,
             "dropped_nonfinite": self.dropped_nonfinite,
             "segments": self.segments,
+            "gaps_sparse": self.gaps_sparse,
+            "min_rate_hz": self.min_rate_hz,
+            "credit": self._credit,
             "t0": self._t0,
             "k_next": self._k_next,
             "last_t": self._last_t,
@@ -169,17 +252,39 @@ class Resampler:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> Resampler:
-        r = cls(state["rate_hz"], state["max_gap_s"], state["channels"])
+        # Checkpoints from before the grid credit: today's rule, starting with full credit.
+        min_rate = state.get("min_rate_hz", MIN_RATE_HZ)
+        r = cls(state["rate_hz"], state["max_gap_s"], state["channels"], min_rate)
         r.accepted = int(state["accepted"])
         r.dropped_duplicate = int(state["dropped_duplicate"])
         r.dropped_out_of_order = int(state["dropped_out_of_order"])
         r.dropped_nonfinite = int(state["dropped_nonfinite"])
         r.segments = int(state["segments"])
+        r.gaps_sparse = int(state.get("gaps_sparse", 0))
+        r._credit = int(state.get("credit", r.burst))
         r._t0 = float(state["t0"])
         r._k_next = int(state["k_next"])
         r._last_t = None if state["last_t"] is None else float(state["last_t"])
         r._last_x = np.array(state["last_x"], dtype=np.float64).reshape(r.channels)
         return r
+
+
+def _grid_count(t0: float, t: float, rate_hz: float) -> int:
+    """How many grid points t0 + k / rate_hz (k >= 0) are at or before t (t >= t0)."""
+    n = math.floor((t - t0) * rate_hz) + 1  # an estimate; the grid formula itself decides
+    if t0 + n / rate_hz <= t:
+        n += 1
+    elif t0 + (n - 1) / rate_hz > t:
+        n -= 1
+    return n
+
+
+def _grid_counts(t0: float, t: np.ndarray, rate_hz: float) -> np.ndarray:
+    """`_grid_count` of every t (int64), in the same float arithmetic."""
+    n = np.floor((t - t0) * rate_hz).astype(np.int64) + 1
+    n += t0 + n / rate_hz <= t
+    n -= t0 + (n - 1) / rate_hz > t
+    return n
 
 
 def resample(

@@ -91,6 +91,7 @@ class Tracker:
             "dropped_out_of_order": r.dropped_out_of_order,
             "dropped_nonfinite": r.dropped_nonfinite,
             "segments": r.segments,
+            "gaps_sparse": r.gaps_sparse,
             "windows": self._issued,
             "attachment_switches": self.detector.switches,
             "heading_corrections": self.drift.corrections,
