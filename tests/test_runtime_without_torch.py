@@ -45,3 +45,17 @@ def test_service_imports_without_torch() -> None:
     out = run_blocked("import ionet.api.app, ionet.api.command, ionet_client\nprint('ok')")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_rest_worker_runs_without_torch() -> None:
+    # What a REST worker process does (it is spawned, so the blocker must be in this one).
+    out = run_blocked(
+        "from ionet.api.rest import worker\n"
+        "worker.init(None, None, 1)\n"
+        "rows = [[i / 100, 0, 0, 9.81, 0, 0, 0] for i in range(300)]\n"
+        "body = ('{\"samples\": %s}' % rows).encode()\n"
+        "answer = worker.compute(body, 'application/json', {}, 1000, {})\n"
+        "print(answer.poses)\n"
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "29"

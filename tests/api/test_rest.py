@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import io
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import SERVER_ENV, Server, walk
+from conftest import SERVER_ENV, Server, serve, walk
 
 SAMPLES = walk("pocket", 6.0, seed=3)
 
@@ -96,3 +99,87 @@ def test_too_big_a_body_is_413(server: Server) -> None:
     assert r.status_code == 413
     assert r.json() == {"code": "too_large", "message": f"body of {limit + 1} bytes; "
                         f"the limit is {limit}"}  # fmt: skip
+
+
+def sparse_rows(n: int, step_s: float = 0.24) -> np.ndarray:
+    """`n` samples `step_s` apart: each step just under the 0.25 s gap rule."""
+    rows = walk("handheld", n / 100.0)[:n].copy()
+    rows[:, 0] = np.arange(n) * step_s
+    return rows
+
+
+def test_sparse_timestamps_are_refused_by_their_grid_cost(server: Server) -> None:
+    # ~470 KB of CSV, under the row limit; bridged at 24 grid samples a row it made 32 000
+    # windows (15 s here, 78 s and 1.5 GB on the issue's box); now its grid cost is known
+    # from the timestamps and refused before any window is cut.
+    limit = int(SERVER_ENV["IONET_MAX_REST_SAMPLES"])
+    rows = sparse_rows(13_450)
+    body = csv_body(rows)
+    assert len(rows) <= limit and len(body) > 400_000
+    windows = sum(v for (k, _), v in server.metrics().items() if k == "ionet_windows_total")
+    start = time.monotonic()
+    r = server.post("/v1/trajectory", content=body, headers={"Content-Type": "text/csv"})
+    took = time.monotonic() - start
+    assert r.status_code == 413, r.text
+    assert r.json()["code"] == "too_large" and "grid samples" in r.json()["message"]
+    assert f"the limit is {limit}" in r.json()["message"]
+    assert sum(v for (k, _), v in server.metrics().items() if k == "ionet_windows_total") == windows
+    assert took < 30.0  # parse and count only (about a second unloaded)
+
+
+def test_sparse_timestamps_under_the_limit_give_a_bounded_result(server: Server) -> None:
+    rows = sparse_rows(2_000)
+    before = server.metric("ionet_errors_total", code="sparse_gap")
+    r = server.post("/v1/trajectory", json={"samples": rows.tolist()})
+    assert r.status_code == 200, r.text
+    c = r.json()["counters"]
+    # At most 26 + 5 grid samples a row, so at most a tenth of that in windows.
+    assert c["gaps_sparse"] > 1000 and c["segments"] == c["gaps_sparse"] + 1
+    assert c["windows"] <= (26 + 5 * len(rows)) // 10 < 24 * len(rows) // 10
+    assert server.metric("ionet_errors_total", code="sparse_gap") == before + c["gaps_sparse"]
+
+
+def children(pid: int) -> set[int]:
+    """Direct child processes of `pid` (Linux /proc)."""
+    out = set()
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out |= {int(p) for p in (task / "children").read_text().split()}
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Running (not gone, nor a zombie awaiting its reaper)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_rest_beyond_its_queue_is_refused_503_and_workers_stop_with_the_server(
+    tmp_path: Path,
+) -> None:
+    # A job of ~12 000 windows in the one worker; no request may wait behind it.
+    big = csv_body(walk("handheld", 1200.0, seed=5))
+    env = {"IONET_REST_QUEUE": "0", "IONET_MAX_REST_SAMPLES": "200000",
+           "IONET_MAX_BODY_BYTES": str(2 * len(big))}  # fmt: skip
+    with serve(tmp_path / "ionet.log", env=env) as srv:
+        workers = children(srv.pid)
+        assert len(workers) >= 1  # the REST worker (and multiprocessing's tracker)
+        with ThreadPoolExecutor(1) as pool:
+            first = pool.submit(srv.post, "/v1/trajectory", content=big,
+                                headers={"Content-Type": "text/csv"})  # fmt: skip
+            time.sleep(1.0)
+            refused = srv.post("/v1/trajectory", json={"samples": SAMPLES.tolist()})
+            assert not first.done(), "the big job ended too soon to test a queue"
+            assert refused.status_code == 503, refused.text
+            assert refused.json()["code"] == "overloaded"
+            assert int(refused.headers["Retry-After"]) >= 1
+            assert first.result().status_code == 200
+        after = srv.post("/v1/trajectory", json={"samples": SAMPLES.tolist()})
+        assert after.status_code == 200, after.text
+        assert srv.metric("ionet_errors_total", code="overloaded") == 1
+    deadline = time.monotonic() + 10  # the resource tracker exits once the server has
+    while (left := [p for p in workers if alive(p)]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not left, [Path(f"/proc/{p}/cmdline").read_text() for p in left]
+    assert "Traceback" not in srv.log.read_text(), srv.log.read_text()

@@ -19,6 +19,7 @@ from ionet.core.resample import (
     MIN_RATE_HZ,
     Chunk,
     Resampler,
+    grid_samples,
     resample,
     resample_recording,
     resample_recording_segments,
@@ -120,6 +121,7 @@ def test_stream_equals_batch_bit_for_bit(
         assert np.array_equal(c.t, st_t) and np.array_equal(c.x, st_x)
         assert np.isfinite(c.x).all()
     assert sum(counters(r)[:4]) == len(t)
+    assert grid_samples(t, x) == sum(len(c.t) for c in batch)  # the cost, known beforehand
     one = Resampler()
     one.push(t, x)
     assert counters(one) == counters(r)
@@ -282,7 +284,7 @@ def test_grid_points_per_sample_are_bounded_however_the_steps_are_spaced(
         made += n
     assert made <= bound
     assert r.segments == len(reference_starts(t, 100.0))
-    assert grid_points(resample(t, x)) == made
+    assert grid_points(resample(t, x)) == grid_samples(t, x) == made
 
 
 def test_the_amplifying_frame_no_longer_amplifies() -> None:
@@ -345,4 +347,5 @@ def test_real_recordings_are_untouched_by_the_grid_credit(data_root: Path) -> No
             a, b = ruled.push(rec.t, rec.imu), free.push(rec.t, rec.imu)
             assert ruled.gaps_sparse == 0 and ruled.segments == free.segments, rec.name
             assert [c.segment for c in a] == [c.segment for c in b], rec.name
-            assert all(np.array_equal(p.t, q.t) and np.array_equal(p.x, q.x) for p, q in zip(a, b))
+            for p, q in zip(a, b, strict=True):
+                assert np.array_equal(p.t, q.t) and np.array_equal(p.x, q.x), rec.name

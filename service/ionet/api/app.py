@@ -20,6 +20,7 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.routes import router as ingest_router
 from ionet.api.page import router as page_router
+from ionet.api.rest.pool import RestPool
 from ionet.api.rest.routes import error_response
 from ionet.api.rest.routes import router as rest_router
 from ionet.api.service import Service
@@ -33,17 +34,22 @@ HTTP_CODES = {404: Code.NOT_FOUND, 405: Code.METHOD_NOT_ALLOWED, 413: Code.TOO_L
 def create_app(settings: Settings | None = None) -> FastAPI:
     """An app that starts answering at once; /readyz turns 200 once models are warm."""
     service = Service(settings or Settings())
+    rest_pool = RestPool(service.settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        # Loading and warming take seconds: /healthz answers meanwhile, /readyz says 503.
+        # Loading and warming take seconds: /healthz answers meanwhile, /readyz says 503. The
+        # REST workers (processes of their own) load their models at the same time.
         loading = asyncio.create_task(asyncio.to_thread(service.load))
+        workers = asyncio.create_task(asyncio.to_thread(rest_pool.start))
         claims = asyncio.create_task(service.store.watch_claims(service.on_claim))
         try:
             yield
         finally:
             claims.cancel()
             await loading
+            await workers
+            await asyncio.to_thread(rest_pool.stop)
             service.stop()
             await service.aclose()
 
@@ -55,6 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
+    app.state.rest_pool = rest_pool
     app.state.ingest = Feeds(service)
 
     @app.exception_handler(ApiError)

@@ -38,7 +38,6 @@ class Service:
         self.devices = DevicePoses()  # each device's latest poses, for GET and watchers
         # Attachment -> model name, as announced in `ready` and REST responses.
         self.models: list[dict[str, str]] = []
-        self.rest_slots = asyncio.Semaphore(settings.rest_concurrency)
         self.store: StateStore = open_store(settings.state_url, settings.state_ttl_s)
         self.draining = False  # SIGTERM: no new sessions
 

@@ -40,8 +40,11 @@ class Settings(BaseSettings):
     # Largest REST body [bytes] and most samples per REST request (1 h at 100 Hz); else 413.
     max_body_bytes: int = Field(default=64 << 20, ge=1024)
     max_rest_samples: int = Field(default=360_000, ge=1)
-    # REST trajectories parsed and computed at once (each holds a core meanwhile).
+    # REST trajectories parsed and computed at once (each holds a core meanwhile), in
+    # `rest_workers` processes of their own; `rest_queue` more may wait, beyond that 503.
     rest_concurrency: int = Field(default=1, ge=1)
+    rest_workers: int = Field(default=1, ge=1)
+    rest_queue: int = Field(default=4, ge=0)
     log_level: str = "info"
 
     # Authentication (docs/operations.md): unset, no token is needed (`make run` on loopback).

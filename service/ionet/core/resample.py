@@ -113,28 +113,9 @@ class Resampler:
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[Chunk]:
         """Take samples t [N], x [N, channels]; return a Chunk per segment given new grid points."""
-        t = np.asarray(t, dtype=np.float64).reshape(-1)
-        x = np.asarray(x, dtype=np.float64)
-        if x.ndim != 2 or x.shape != (len(t), self.channels):
-            raise ValueError(f"x must be [{len(t)}, {self.channels}], got {list(x.shape)}")
-        finite = np.isfinite(t) & np.isfinite(x).all(axis=1)
-        self.dropped_nonfinite += int(np.count_nonzero(~finite))
-        t, x = t[finite], x[finite]
+        t, x = self._accept(t, x)
         if len(t) == 0:
             return []
-        # A row is accepted iff it is later than everything before it: dropped rows never raise
-        # the running maximum, so the maximum of all earlier rows is the last accepted time.
-        prev = np.maximum.accumulate(np.concatenate([[-np.inf], t[:-1]]))
-        if self._last_t is not None:
-            prev = np.maximum(prev, self._last_t)
-        keep = t > prev
-        self.dropped_duplicate += int(np.count_nonzero(t == prev))
-        self.dropped_out_of_order += int(np.count_nonzero(t < prev))
-        t, x = t[keep], x[keep]
-        if len(t) == 0:
-            return []
-        self.accepted += len(t)
-
         starts, ends = self._plan(t)
         new_segment = set(starts)
         bounds = [0, *(i for i in starts if i > 0), len(t)]
@@ -152,6 +133,27 @@ class Resampler:
                 chunks.append(chunk)
             self._last_t, self._last_x = float(ts[-1]), xs[-1].copy()
         return chunks
+
+    def _accept(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows to use, in order; the others counted as drops."""
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape != (len(t), self.channels):
+            raise ValueError(f"x must be [{len(t)}, {self.channels}], got {list(x.shape)}")
+        finite = np.isfinite(t) & np.isfinite(x).all(axis=1)
+        self.dropped_nonfinite += int(np.count_nonzero(~finite))
+        t, x = t[finite], x[finite]
+        # A row is accepted iff it is later than everything before it: dropped rows never raise
+        # the running maximum, so the maximum of all earlier rows is the last accepted time.
+        prev = np.maximum.accumulate(np.concatenate([[-np.inf], t[:-1]]))
+        if self._last_t is not None:
+            prev = np.maximum(prev, self._last_t)
+        keep = t > prev
+        self.dropped_duplicate += int(np.count_nonzero(t == prev))
+        self.dropped_out_of_order += int(np.count_nonzero(t < prev))
+        t, x = t[keep], x[keep]
+        self.accepted += len(t)
+        return t, x
 
     def _plan(self, t: np.ndarray) -> tuple[list[int], np.ndarray]:
         """Where segments start among accepted times t (increasing, after `_last_t`), and the
@@ -285,6 +287,21 @@ def _grid_counts(t0: float, t: np.ndarray, rate_hz: float) -> np.ndarray:
     n += t0 + n / rate_hz <= t
     n -= t0 + (n - 1) / rate_hz > t
     return n
+
+
+def grid_samples(
+    t: np.ndarray, x: np.ndarray, rate_hz: float = RATE_HZ, max_gap_s: float = MAX_GAP_S
+) -> int:
+    """How many grid samples `resample(t, x)` makes, without making them: what a request
+    costs, known before any window is cut (at most `burst` + `per_sample` * len(t))."""
+    x = np.asarray(x, dtype=np.float64)
+    r = Resampler(rate_hz, max_gap_s, x.shape[1] if x.ndim == 2 else CHANNELS)
+    t, _ = r._accept(t, x)
+    if len(t) == 0:
+        return 0
+    starts, ends = r._plan(t)
+    last = [i - 1 for i in starts[1:]] + [len(t) - 1]  # each segment's last sample
+    return int(ends[last].sum())
 
 
 def resample(

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
-import json
 from typing import Any
 
 from fastapi import APIRouter, Depends, Request, Response
@@ -13,10 +11,10 @@ from prometheus_client import CONTENT_TYPE_LATEST
 from ionet.api.auth import Scope, require
 from ionet.api.drops import count_drops
 from ionet.api.errors import ApiError, Code
+from ionet.api.rest.pool import RestPool
 from ionet.api.rest.schemas import ErrorBody, TrajectoryRequest, TrajectoryResponse, inline_refs
-from ionet.api.rest.trajectory import Job, parse_job, read_body, run
+from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
-from ionet.core.tracker import TrackResult
 
 router = APIRouter()
 
@@ -34,7 +32,10 @@ STATUS = {
     Code.TOO_LARGE: 413,
     Code.UNSUPPORTED_MEDIA_TYPE: 415,
     Code.NOT_READY: 503,
+    Code.OVERLOADED: 503,
 }
+# Seconds a refused (`overloaded`) REST client is told to wait: about one job's time.
+RETRY_AFTER_S = 2
 ERRORS: dict[int | str, dict[str, Any]] = {
     status: {
         "model": ErrorBody,
@@ -61,6 +62,8 @@ def error_response(service: Service, err: ApiError) -> JSONResponse:
     service.metrics.errors.labels(code=err.code).inc()
     status = STATUS.get(err.code, 500)
     headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    if err.code == Code.OVERLOADED:
+        headers = {"Retry-After": str(RETRY_AFTER_S)}
     return JSONResponse({"code": err.code, "message": err.message}, status, headers)
 
 
@@ -73,20 +76,22 @@ def _service(request: Request) -> Service:
 
 @router.get("/healthz", summary="The process is alive (and did not fail to load its models)")
 async def healthz(request: Request) -> JSONResponse:
-    failure = request.app.state.service.failure
+    failure = request.app.state.service.failure or request.app.state.rest_pool.failure
     if failure:
         return JSONResponse({"status": "failed", "message": failure}, 503)
     return JSONResponse({"status": "ok"})
 
 
-@router.get("/readyz", summary="Models loaded and warmed at every batch size")
+@router.get("/readyz", summary="Models loaded and warmed at every batch size, REST workers started")
 async def readyz(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
+    pool: RestPool = request.app.state.rest_pool
     if service.draining:
         return JSONResponse({"status": "draining"}, 503)
-    if service.ready:
+    if service.ready and pool.ready:
         return JSONResponse({"status": "ready"})
-    return JSONResponse({"status": "failed" if service.failure else "loading"}, 503)
+    failed = service.failure or pool.failure
+    return JSONResponse({"status": "failed" if failed else "loading"}, 503)
 
 
 @router.get("/v1/models", summary="The model manifest", responses=ERRORS, dependencies=REST_AUTH)
@@ -102,17 +107,6 @@ async def metrics(request: Request) -> Response:
     return Response(service.metrics.render(), media_type=CONTENT_TYPE_LATEST)
 
 
-def _compute(
-    service: Service, body: bytes, content_type: str, query: dict[str, str]
-) -> TrackResult:
-    job: Job = parse_job(body, content_type, query)
-    limit = service.settings.max_rest_samples
-    if len(job.t) > limit:
-        raise ApiError(Code.TOO_LARGE, f"{len(job.t)} samples; the limit is {limit}")
-    assert service.registry is not None
-    return run(service.registry, job)
-
-
 @router.post(
     "/v1/trajectory",
     summary="Poses for a whole recording (JSON or CSV)",
@@ -123,28 +117,18 @@ def _compute(
 )
 async def trajectory(request: Request) -> Response:
     service = _service(request)
+    pool: RestPool = request.app.state.rest_pool
     body = await read_body(request, service.settings.max_body_bytes)
-    query = dict(request.query_params)
-    async with service.rest_slots:  # parsing and inference both hold a core: off the loop
-        result = await asyncio.to_thread(
-            _compute, service, body, request.headers.get("content-type", ""), query
-        )
+    assert service.registry is not None
+    model = {"precision": service.registry.precision, "models": service.models}
+    content_type = request.headers.get("content-type", "")
+    # Parsing, the cost check and inference all run in a REST worker process.
+    answer = await pool.compute(body, content_type, dict(request.query_params), model)
     m = service.metrics
-    c = result.counters
+    c = answer.counters
     m.samples.inc(c["samples"] + sum(v for k, v in c.items() if k.startswith("dropped_")))
     count_drops(m, dict.fromkeys(c, 0), c)
-    for model, n in result.windows.items():
-        m.windows.labels(model=model).inc(n)
-    m.poses.inc(len(result.poses))
-    assert service.registry is not None
-    out = {
-        "poses": [
-            {"t": p.t, "x": p.x, "y": p.y, "psi": p.psi, "attachment": p.attachment}
-            for p in result.poses
-        ],
-        "segments": [{"t0": t0, "t1": t1, "attachment": a} for t0, t1, a in result.segments],
-        "model": {"precision": service.registry.precision, "models": service.models},
-        "counters": c,
-    }
-    # Inputs are range-checked, so a non-finite pose is a bug: a 500, never invalid JSON.
-    return Response(json.dumps(out, allow_nan=False), media_type="application/json")
+    for name, n in answer.windows.items():
+        m.windows.labels(model=name).inc(n)
+    m.poses.inc(answer.poses)
+    return Response(answer.body, media_type="application/json")

@@ -1,0 +1,83 @@
+"""What a REST worker process runs: parse a body, check its cost, track it, write the answer.
+
+Everything here happens in the worker (`ionet.api.rest.pool`), so a recording's parsing,
+resampling, windows and inference never hold the streaming process's GIL. Each worker loads
+the models once (`init`); answers leave as JSON bytes with the numbers metrics need.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ionet.api.errors import ApiError, Code
+from ionet.api.rest.trajectory import Job, parse_job, run
+from ionet.core.registry import ModelRegistry
+from ionet.core.resample import grid_samples
+
+_registry: ModelRegistry | None = None
+
+
+@dataclass
+class Answer:
+    """A computed trajectory: the response body and what the server counts in its metrics."""
+
+    body: bytes
+    counters: dict[str, int]
+    windows: dict[str, int]
+    poses: int
+
+
+@dataclass
+class Refusal:
+    """An `ApiError` as data (an exception with required arguments does not unpickle)."""
+
+    code: Code
+    message: str
+
+
+def init(models: Path | None, precision: str | None, intra_threads: int) -> None:
+    """Process initializer: the service's models, loaded once per worker."""
+    global _registry
+    _registry = ModelRegistry.load(models, precision, intra_threads)
+
+
+def ping() -> int:
+    """Returns once the worker's initializer has run: the pool is warm."""
+    return os.getpid()
+
+
+def compute(
+    body: bytes, content_type: str, query: dict[str, str], limit: int, model: dict[str, Any]
+) -> Answer | Refusal:
+    """`POST /v1/trajectory` from its body to its answer; `limit` bounds rows and grid samples."""
+    assert _registry is not None, "init did not run"
+    try:
+        job: Job = parse_job(body, content_type, query)
+        if len(job.t) > limit:
+            raise ApiError(Code.TOO_LARGE, f"{len(job.t)} samples; the limit is {limit}")
+        # What the tracker would cost, from the timestamps alone, before any window is cut.
+        grid = grid_samples(job.t, job.x)
+        if grid > limit:
+            raise ApiError(
+                Code.TOO_LARGE, f"{grid} grid samples (100 Hz) from {len(job.t)} rows; "
+                f"the limit is {limit}",
+            )  # fmt: skip
+        result = run(_registry, job)
+    except ApiError as err:
+        return Refusal(err.code, err.message)
+    out = {
+        "poses": [
+            {"t": p.t, "x": p.x, "y": p.y, "psi": p.psi, "attachment": p.attachment}
+            for p in result.poses
+        ],
+        "segments": [{"t0": t0, "t1": t1, "attachment": a} for t0, t1, a in result.segments],
+        "model": model,
+        "counters": result.counters,
+    }
+    # Inputs are range-checked, so a non-finite pose is a bug: a 500, never invalid JSON.
+    text = json.dumps(out, allow_nan=False)
+    return Answer(text.encode(), result.counters, dict(result.windows), len(result.poses))
