@@ -183,3 +183,14 @@ def test_rest_beyond_its_queue_is_refused_503_and_workers_stop_with_the_server(
         time.sleep(0.1)
     assert not left, [Path(f"/proc/{p}/cmdline").read_text() for p in left]
     assert "Traceback" not in srv.log.read_text(), srv.log.read_text()
+
+
+def test_rest_workers_end_when_the_server_is_killed(tmp_path: Path) -> None:
+    with serve(tmp_path / "ionet.log") as srv:
+        workers = children(srv.pid)
+        assert workers
+        srv.kill()  # -9: no shutdown runs; the workers must notice on their own
+    deadline = time.monotonic() + 15
+    while (left := [p for p in workers if alive(p)]) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not left, [Path(f"/proc/{p}/cmdline").read_text() for p in left]

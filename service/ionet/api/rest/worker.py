@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,7 +44,17 @@ class Refusal:
 def init(models: Path | None, precision: str | None, intra_threads: int) -> None:
     """Process initializer: the service's models, loaded once per worker."""
     global _registry
+    threading.Thread(target=_exit_with, args=(os.getppid(),), daemon=True).start()
     _registry = ModelRegistry.load(models, precision, intra_threads)
+
+
+def _exit_with(parent: int) -> None:
+    """End this worker once the server is gone. A server killed outright (-9, OOM) cannot
+    shut its pool down, and the worker would wait for jobs forever: it holds both ends of
+    the job queue, so it never sees the queue close."""
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(0)
 
 
 def ping() -> int:
