@@ -169,3 +169,32 @@ def test_a_client_that_never_reads_is_closed_1008(server: Server) -> None:
     got, code = asyncio.run(go())
     assert code == 1008 and got[-1]["code"] == "overloaded"
     assert {m["code"] for m in got[1:-1]} == {"bad_json"} and got[0]["type"] == "ready"
+
+
+def test_an_amplifying_frame_is_not_bridged_and_the_session_goes_on(server: Server) -> None:
+    sparse = walk("handheld", 1.0)[:1]
+    sparse = np.repeat(sparse, 1000, axis=0)
+    sparse[:, 0] = np.arange(1000) * 0.24  # 1000 samples 0.24 s apart: 24 grid samples each
+    normal = walk("handheld", 3.0)
+    normal[:, 0] += 300.0
+
+    async def go() -> list[dict]:
+        client = await connect(server.ws, "amplifier", binary=True)
+        await client.send(sparse)
+        await client.send(normal)
+        await client.end()
+        return [m async for m in client]
+
+    before = server.metric("ionet_errors_total", code="sparse_gap")
+    got = asyncio.run(go())
+    errors = [m for m in got if m["type"] == "error"]
+    end = got[-1]
+    assert [e["code"] for e in errors] == ["sparse_gap"] and "seq 0" in errors[0]["message"]
+    # Bridged, the frame would have made ~2400 windows; the credit allows at most 5 grid
+    # samples a sample (26 at once), and the normal samples still make their 30.
+    assert end["counters"]["gaps_sparse"] > 800 and end["poses"] <= (26 + 5 * 1000) // 10 + 30
+    assert sum(m["type"] == "pose" for m in got) == end["poses"] > 0
+    assert (
+        server.metric("ionet_errors_total", code="sparse_gap") - before
+        == end["counters"]["gaps_sparse"]
+    )

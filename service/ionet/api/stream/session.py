@@ -30,6 +30,7 @@ from ionet.api.stream.fairness import WindowBucket
 from ionet.api.stream.outbox import Close, Outbox
 from ionet.api.stream.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.registry import ModelRegistry
+from ionet.core.resample import MIN_RATE_HZ
 from ionet.core.tracker import Pose, Tracker, WindowJob
 
 log = logging.getLogger(__name__)
@@ -188,8 +189,13 @@ class Session:
                 await self._submit(jobs)
             if self.outbox.closing or self.draining:
                 break  # the rest is resent after `resume_t` or never wanted
-        for code, n, what in count_drops(self.metrics, before, self.tracker.counters):
+        after = self.tracker.counters
+        for code, n, what in count_drops(self.metrics, before, after):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
+        if gaps := after["gaps_sparse"] - before["gaps_sparse"]:  # counted by count_drops
+            self.outbox.put_control({"type": "error", "code": Code.SPARSE_GAP, "message":
+                f"{gaps} step(s) of seq {imu.seq} too long for the samples sent (under "
+                f"{MIN_RATE_HZ:g} Hz): not bridged, a new segment starts at each"})  # fmt: skip
 
     async def _submit(self, jobs: list[WindowJob]) -> None:
         wait = self.bucket.take(len(jobs))
