@@ -105,10 +105,13 @@ async def _connect(url: str):  # type: ignore[no-untyped-def]
 
 
 async def _open(url: str, dev: Device, hello: dict, gate: asyncio.Semaphore) -> None:
+    from websockets.exceptions import ConnectionClosed
+
     async with gate:
         start = time.monotonic()
         ws = await _connect(f"{url}?device_id={dev.id}")
-    await ws.send(json.dumps(hello))
+    with contextlib.suppress(ConnectionClosed):  # a refusal may come before the hello
+        await ws.send(json.dumps(hello))
     reply = json.loads(await asyncio.wait_for(ws.recv(), 30))
     if reply.get("type") == "error":  # refused at admission: counted, not streamed
         dev.refused, dev.refused_after = str(reply.get("code")), time.monotonic() - start
@@ -135,8 +138,9 @@ async def _send_fast(dev: Device, t0: float, n_frames: int) -> None:
             return
 
 
-async def _attack(url: str, spec: dict, t0: float, out: dict) -> None:
-    """One connection that sends `spec["frame"]` (hex) at t0 + at_s; what came back."""
+async def _attack(url: str, spec: dict, t0: float, until: float, out: dict) -> None:
+    """One connection that sends `spec["frame"]` (hex) at t0 + at_s and reads what comes
+    back until `until`; the messages by type (errors by code) and the close code."""
     await asyncio.sleep(max(0.0, t0 + float(spec["at_s"]) - time.monotonic()))
     ws = await _connect(f"{url}?device_id={spec['id']}")
     await ws.send(json.dumps({"type": "hello"}))
@@ -144,11 +148,10 @@ async def _attack(url: str, spec: dict, t0: float, out: dict) -> None:
     await ws.send(bytes.fromhex(spec["frame"]))
     codes: Counter[str] = Counter()
     with contextlib.suppress(Exception):
-        async for raw in ws:
-            msg = json.loads(raw)
-            codes[str(msg.get("code", msg.get("type")))] += 1
-            if sum(codes.values()) >= 1000:
-                break
+        async with asyncio.timeout(max(0.0, until - time.monotonic())):
+            async for raw in ws:
+                msg = json.loads(raw)
+                codes[str(msg.get("code", msg.get("type")))] += 1
     await ws.close()
     out[spec["id"]] = {"close": ws.close_code, "messages": dict(codes)}
 
@@ -201,7 +204,8 @@ async def run(config: dict) -> dict:
     receivers = [asyncio.create_task(_receive(d)) for d in devices if d.ws is not None]
     fast = [asyncio.create_task(_send_fast(d, t0, len(d.sent))) for d in devices if d.speed != 1]
     attacked: dict = {}
-    attacks = [asyncio.create_task(_attack(config["url"], a, t0, attacked))
+    until = t0 + warmup + measure
+    attacks = [asyncio.create_task(_attack(config["url"], a, t0, until, attacked))
                for a in config.get("attacks", [])]  # fmt: skip
     lag = await _send_all(devices, t0, n_frames)
     for task in fast:

@@ -122,7 +122,7 @@ class Server:
 
 
 def server_env(args: argparse.Namespace) -> dict[str, str]:
-    env = {}
+    env = {"IONET_MAX_SESSIONS_PER_CLIENT": "100000"}  # every simulated phone is 127.0.0.1
     for opt, var in (("precision", "IONET_PRECISION"), ("batch_size", "IONET_BATCH_SIZE"),
                      ("deadline_ms", "IONET_BATCH_DEADLINE_MS"),
                      ("intra_threads", "IONET_INTRA_THREADS")):  # fmt: skip

@@ -49,6 +49,10 @@ class AttachmentDetector:
             return self._switch_to(best)
         return self.current
 
+    def hold(self) -> str:
+        """Attachment for a window the classifier did not score: as the last one's."""
+        return self._switch_to(self.override or self.current or self.classes[0])
+
     def _switch_to(self, value: str) -> str:
         if self.current is not None and value != self.current:
             self.switches += 1

@@ -166,6 +166,9 @@ class AttachmentClassifier:
         self.entry = entry
         self.classes: tuple[str, ...] = tuple(entry["classes"])
         self.switch_windows = int(entry["switch_windows"])
+        # Classified strides: every k-th window (the carry mode changes over seconds, and the
+        # classifier is a large part of a stream's per-frame cost).
+        self.every_strides = int(entry.get("every_strides", 1))
         self.window = int(entry.get("window", 200))
         self._mean = np.asarray(entry["feature_mean"], dtype=np.float32)
         self._std = np.asarray(entry["feature_std"], dtype=np.float32)

@@ -140,6 +140,17 @@ class Resampler:
         x = np.asarray(x, dtype=np.float64)
         if x.ndim != 2 or x.shape != (len(t), self.channels):
             raise ValueError(f"x must be [{len(t)}, {self.channels}], got {list(x.shape)}")
+        # The usual frame: finite, in order and after the last sample (a few calls only).
+        if (
+            len(t)
+            and math.isfinite(t[0])
+            and math.isfinite(t[-1])  # with the order checked below: every t is finite
+            and (self._last_t is None or t[0] > self._last_t)
+            and (len(t) == 1 or bool((t[1:] > t[:-1]).all()))
+            and bool(np.isfinite(x).all())
+        ):
+            self.accepted += len(t)
+            return t, x
         finite = np.isfinite(t) & np.isfinite(x).all(axis=1)
         self.dropped_nonfinite += int(np.count_nonzero(~finite))
         t, x = t[finite], x[finite]

@@ -63,9 +63,11 @@ class Tracker:
                 # Poses carry the time of the window's last sample: that needs last-stride labels.
                 raise ValueError(f"model for {name} labels an interval other than the last stride")
         classifier = registry.classifier
+        # Only every k-th window is scored; a switch still needs `switch_windows` strides.
+        self.every = classifier.every_strides if classifier else 1
         self.detector = AttachmentDetector(
             classes=classifier.classes if classifier else registry.attachments,
-            switch_windows=classifier.switch_windows if classifier else 1,
+            switch_windows=-(-classifier.switch_windows // self.every) if classifier else 1,
         )
         self.detector.set_override(attachment)
         self.resampler = Resampler()
@@ -109,9 +111,17 @@ class Tracker:
             ends = np.arange(first, self._count + len(chunk.x), self.stride)
             if len(ends):
                 wins = windows_at(hist, ends - base, self.window).astype(np.float32)
-                proba = self._classify(wins)
+                # By the window's index in the stream, so chunking does not change which.
+                scored = (self._issued + np.arange(len(ends))) % self.every == 0
+                proba = self._classify(wins[scored])
+                rows = np.cumsum(scored) - 1
                 for j, end in enumerate(ends):
-                    name = self.detector.update(None if proba is None else proba[j])
+                    if proba is None:
+                        name = self.detector.update(None)
+                    elif scored[j]:
+                        name = self.detector.update(proba[rows[j]])
+                    else:
+                        name = self.detector.hold()
                     jobs.append(
                         WindowJob(self._issued, float(chunk.t[end - self._count]), wins[j], name)
                     )

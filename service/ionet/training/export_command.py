@@ -447,6 +447,17 @@ def pick_precision(
     return "fp32", f"fp32 because {' and '.join(why)}; {facts}"
 
 
+# The service scores every 5th window (0.5 s): the classifier was half of a stream's
+# per-frame time when it scored all of them (docs/benchmarks.md).
+CLASSIFY_EVERY = 5
+SWITCH_RULE = (
+    "core.attachment.AttachmentDetector: every every_strides-th window (0.1 s apart) is "
+    "classified, the others keep the current class; a switch needs ceil(switch_windows / "
+    "every_strides) consecutive classified windows voting for the same other class; "
+    "switch_windows is the smallest count with no wrong switch on val"
+)
+
+
 def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
     from ionet.training.classifier import load_classifier
     from ionet.training.export import export_classifier
@@ -460,9 +471,8 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
         "precision": "fp32",
         "classes": s["classes"],
         "switch_windows": s["switch_windows"],
-        "switch_rule": "core.attachment.AttachmentDetector: a switch needs switch_windows "
-        "consecutive windows (0.1 s apart) voting for the same other class; "
-        "switch_windows is the smallest count with no wrong switch on val",
+        "every_strides": CLASSIFY_EVERY,
+        "switch_rule": SWITCH_RULE,
         "window": 200,
         "features": s["features"],
         "feature_code": "core.classifier_features.window_features",

@@ -8,9 +8,10 @@ are announced by a `dropped` message ahead of the next pose sent.
 from __future__ import annotations
 
 import asyncio
+import functools
 import json
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from ionet.api.errors import ApiError, Code
 from ionet.core.tracker import Pose
@@ -31,7 +32,18 @@ class Close:
 
 
 def pose_text(pose: Pose) -> str:
-    return json.dumps({"type": "pose", **asdict(pose)})
+    """The pose message; the same text as json.dumps of its dict (floats are repr'd alike,
+    and poses are finite), at a fraction of the cost: it is written 10 times a second per
+    device."""
+    return (
+        f'{{"type": "pose", "t": {pose.t!r}, "x": {pose.x!r}, "y": {pose.y!r}, '
+        f'"psi": {pose.psi!r}, "attachment": {_quoted(pose.attachment)}}}'
+    )
+
+
+@functools.cache
+def _quoted(name: str) -> str:
+    return json.dumps(name)
 
 
 class Outbox:

@@ -102,8 +102,11 @@ _MODELS: dict[str, type[BaseModel]] = {
 
 def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX (NaN is not one)."""
-    return (np.abs(t) > T_MAX) | (np.abs(x[:, :3]) > ACC_MAX).any(axis=1) | (
-        np.abs(x[:, 3:]) > GYRO_MAX).any(axis=1)  # fmt: skip
+    a = np.abs(x)
+    return (np.abs(t) > T_MAX) | (a > _LIMITS).any(axis=1)
+
+
+_LIMITS = np.array([ACC_MAX] * 3 + [GYRO_MAX] * 3)
 
 
 def range_text() -> str:

@@ -1,0 +1,144 @@
+"""Overload, fairness and hostile frames against one `ionet serve` (capacity and fairness):
+
+    python -m benchmarks.overload                     # every scenario
+    python -m benchmarks.overload --only flood,attack
+
+capacity  twice the server's capacity offered (400 devices against the default 200 on two
+          cores): the admitted keep p99 <= 100 ms and >= 9.5 poses/s; the rest are refused
+          (`overloaded`, 1013) within 1 s.
+flood     one client at 10x real time beside 50 real-time ones: their p99 <= 50 ms.
+attack    the amplifying frame (1000 samples 0.24 s apart) and a 1 MiB frame beside 20
+          real-time devices: their p99 <= 100 ms; the server's RSS returns within 50 MB.
+
+The devices, the load generator and the server are those of `benchmarks.stream_load`; the
+generator runs on the same machine. Results: --out (results.md, results.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import stream_load as sl
+from benchmarks.data import load_sources
+from benchmarks.procstat import rss_bytes
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ("capacity", "flood", "attack")
+
+
+def hostile_frames() -> dict[str, bytes]:
+    """The two frames of the attack scenario, as binary stream frames."""
+    from ionet_client.wire import binary_frame
+
+    still = [0.0, 0.0, 9.81, 0.0, 0.0, 0.0]
+    sparse = np.array([[k * 0.24, *still] for k in range(1000)])
+    n = ((1 << 20) - 8) // 32  # records that fill a 1 MiB frame
+    # 20 Hz, the sparsest input still bridged: the most grid samples a frame can make.
+    dense = np.array([[k * 0.05, *still] for k in range(n)])
+    return {"amplify": binary_frame(0, sparse), "mib": binary_frame(0, dense)}
+
+
+def scenario(name: str, capacity: int) -> dict:
+    """Devices (real-time), extra device specs, attacks and the bars of one scenario."""
+    if name == "capacity":
+        return {"devices": 2 * capacity, "extra": [], "attacks": [], "p99_ms": 100.0}
+    if name == "flood":
+        fast = {"id": "flood", "source": 0, "offset": 7, "phase": 0.05, "speed": 10.0,
+                "tag": "fast"}  # fmt: skip
+        return {"devices": 50, "extra": [fast], "attacks": [], "p99_ms": 50.0}
+    frames = hostile_frames()
+    attacks = [{"id": f"attack-{k}", "at_s": 2.0 + 4 * i, "frame": f.hex()}
+               for i, (k, f) in enumerate(frames.items())]  # fmt: skip
+    return {"devices": 20, "extra": [], "attacks": attacks, "p99_ms": 100.0}
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = [
+        "| scenario | devices | refused | slowest refusal s | p99 ms | poses/s min | closed "
+        "| RSS before / after MB | other | pass |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---|:---:|",
+    ]
+    for r in rows:
+        s = r["step"]
+        other = "; ".join(
+            [
+                f"{t}: {f['devices']} dev, poses/s {f['rate_median']:.1f}"
+                for t, f in s["others"].items()
+            ]
+            + [f"{k}: close {a['close']}, {a['messages']}" for k, a in s["attacks"].items()]
+        )
+        lines.append(
+            f"| {r['name']} | {s['devices']} | {sum(s['refused'].values())} "
+            f"| {s['refused_after_max_s']:.2f} | {s['p99_ms']:.1f} | {s['rate_min']:.2f} "
+            f"| {s['closed']} | {s['server_rss_before_mb']:.0f} / {r['rss_after_mb']:.0f} "
+            f"| {other} | {'yes' if r['passed'] else 'no'} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def verdict(name: str, bars: dict, step: sl.Step, rss_after: float, capacity: int) -> bool:
+    ok = step.p99_ms <= bars["p99_ms"] and step.rate_min >= 9.5 and step.closed == 0
+    if name == "capacity":
+        refused = sum(step.refused.values())
+        ok = ok and refused == step.devices - capacity and step.refused_after_max_s <= 1.0
+    if name == "attack":
+        ok = ok and rss_after - step.server_rss_before_mb <= 50.0
+    return ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.overload", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
+    p.add_argument("--warmup", type=float, default=6.0, help="seconds before measuring (6)")
+    p.add_argument("--measure", type=float, default=20.0, help="seconds measured (20)")
+    p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
+    p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
+    args = p.parse_args(argv)
+    base = sl.parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure)])
+    base.data, base.no_ceiling = args.data, True
+    out = args.out or ROOT / "out" / "benchmarks" / time.strftime("overload-%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="ionet-overload-"))
+    try:
+        kind, sources = load_sources(args.data)
+        npz = work / "sources.npz"
+        np.savez(npz, **{f"s{i:03d}": imu for i, (_, imu) in enumerate(sources)})
+        sl.log(f"{kind} data: {len(sources)} recordings")
+        rows = []
+        with sl.start_server(base, out) as server:
+            capacity = int(sl.scrape(server.base)[("ionet_capacity_sessions", ())])
+            for name in args.only.split(","):
+                bars = scenario(name, capacity)
+                base.p99_ms = bars["p99_ms"]
+                sl.log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
+                step = sl.run_step(base, server, npz, len(sources), bars["devices"], work,
+                                   None, extra=bars["extra"], attacks=bars["attacks"])  # fmt: skip
+                sl.wait_idle(server.base)
+                time.sleep(2.0)
+                rss_after = rss_bytes(server.pid) / 2**20 if server.pid else float("nan")
+                passed = verdict(name, bars, step, rss_after, capacity)
+                sl.log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
+                rows.append({"name": name, "step": asdict(step), "rss_after_mb": rss_after,
+                             "passed": passed})  # fmt: skip
+        report = markdown(rows)
+        (out / "results.md").write_text(report)
+        (out / "results.json").write_text(json.dumps(rows, indent=2))
+        print(report)
+        sl.log(f"results in {out}")
+        return 0 if all(r["passed"] for r in rows) else 1
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
