@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
+from ionet.core.bias import GyroBiasParams
 from ionet.core.classifier_features import FEATURE_NAMES, window_features
 from ionet.core.drift import DriftParams
 from ionet.core.features import FeatureSpec, decode, model_input
@@ -209,6 +210,10 @@ class ModelRegistry:
         drift = manifest.get("heading_drift") or {}
         self.drift_params = DriftParams(**drift.get("params", {}))
         self.drift_attachments: frozenset[str] = frozenset(drift.get("attachments", ()))
+        # Gyro bias at rest (core.bias), subtracted in the windows of the attachments it names.
+        bias = manifest.get("gyro_bias") or {}
+        self.bias_params = GyroBiasParams(**bias.get("params", {}))
+        self.bias_attachments: frozenset[str] = frozenset(bias.get("attachments", ()))
 
     @classmethod
     def load(

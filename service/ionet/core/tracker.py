@@ -1,8 +1,9 @@
 """The per-device odometry pipeline shared by streaming, REST and `ionet evaluate`.
 
-samples -> resampler (100 Hz grid) -> last `window` samples -> one window per `stride` new
-samples -> attachment detector -> [model, run by the caller] -> heading drift elimination
-(core.drift, where the manifest enables it) -> integration -> poses.
+samples -> resampler (100 Hz grid) -> gyro bias estimate at rest (core.bias) -> last `window`
+samples -> one window per `stride` new samples -> attachment detector -> the bias subtracted
+from the gyro (where the manifest enables it) -> [model, run by the caller] -> heading drift
+elimination (core.drift, where the manifest enables it) -> integration -> poses.
 
 Inference is left to the caller (`push` returns jobs, `complete` takes their outputs) so the
 service can batch windows across devices; `track` runs the same steps on a whole recording.
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ionet.core.attachment import AttachmentDetector
+from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
 from ionet.core.integrate import Integrator
 from ionet.core.registry import ModelRegistry
@@ -71,10 +73,12 @@ class Tracker:
         self.resampler = Resampler()
         self.integrator = Integrator(*initial)
         self.drift = DriftEliminator(registry.drift_params)
+        self.bias = GyroBias(registry.bias_params)
         self.window, self.stride = WINDOW, STRIDE
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
-        self._tail = np.zeros((0, 6))  # the segment's last window-1 grid samples
+        # The segment's last window-1 grid samples, each with the bias estimate it was given.
+        self._tail = np.zeros((0, 9))
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
 
@@ -95,6 +99,7 @@ class Tracker:
             "windows": self._issued,
             "attachment_switches": self.detector.switches,
             "heading_corrections": self.drift.corrections,
+            "bias_updates": self.bias.updates,
         }
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
@@ -102,18 +107,27 @@ class Tracker:
         jobs: list[WindowJob] = []
         for chunk in self.resampler.push(t, x):
             if chunk.segment != self._segment:
-                self._segment, self._count, self._tail = chunk.segment, 0, np.zeros((0, 6))
-            hist = np.vstack([self._tail, chunk.x])
+                self._segment, self._count, self._tail = chunk.segment, 0, np.zeros((0, 9))
+                self.bias.restart()
+            on = bool(self.registry.bias_attachments)
+            bias = self.bias.push(chunk.x) if on else np.zeros((len(chunk.x), 3))
+            hist = np.vstack([self._tail, np.hstack([chunk.x, bias])])
             base = self._count - len(self._tail)  # segment index of hist[0]
             first = -(-max(self._count, self.stride) // self.stride) * self.stride
             ends = np.arange(first, self._count + len(chunk.x), self.stride)
             if len(ends):
-                wins = windows_at(hist, ends - base, self.window).astype(np.float32)
+                both = windows_at(hist, ends - base, self.window)
+                wins = both[:, :, :6].astype(np.float32)
                 proba = self._classify(wins)
                 for j, end in enumerate(ends):
                     name = self.detector.update(None if proba is None else proba[j])
+                    win = wins[j]
+                    if name in self.registry.bias_attachments:
+                        fixed = both[j, :, :6].copy()
+                        fixed[:, 3:6] -= both[j, :, 6:9]
+                        win = fixed.astype(np.float32)
                     jobs.append(
-                        WindowJob(self._issued, float(chunk.t[end - self._count]), wins[j], name)
+                        WindowJob(self._issued, float(chunk.t[end - self._count]), win, name)
                     )
                     self._issued += 1
             self._count += len(chunk.x)
@@ -147,6 +161,7 @@ class Tracker:
             "resampler": self.resampler.state_dict(),
             "integrator": self.integrator.state_dict(),
             "drift": self.drift.state_dict(),
+            "bias": self.bias.state_dict(),
             "detector": {**det, "classes": list(self.detector.classes)},
             "segment": self._segment,
             "count": self._count,
@@ -164,7 +179,11 @@ class Tracker:
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
         tr._segment, tr._count = int(state["segment"]), int(state["count"])
-        tr._tail = np.array(state["tail"], dtype=np.float64).reshape(-1, 6)
+        if "bias" in state:  # states saved before the bias stage have 6-column tails
+            tr.bias = GyroBias.from_state(state["bias"])
+        cols = len(state["tail"][0]) if state["tail"] else 9
+        tail = np.array(state["tail"], dtype=np.float64).reshape(-1, cols)
+        tr._tail = np.hstack([tail, np.zeros((len(tail), 9 - tail.shape[1]))])
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         return tr
 
