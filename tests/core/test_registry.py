@@ -161,3 +161,13 @@ def test_batches_above_the_run_limit_are_sliced_without_changing_results(registr
     assert out.shape == (len(big), 2)
     if m.batch_invariant:
         assert np.array_equal(out, np.concatenate([m.predict(big[:100]), m.predict(big[100:])]))
+
+
+def test_gyro_bias_is_read_from_the_manifest_and_off_without_it(copy: Path, manifest) -> None:
+    assert ModelRegistry.load(copy, precision="fp32").bias_attachments == frozenset(
+        (manifest.get("gyro_bias") or {}).get("attachments", ())
+    )
+    changed = {**manifest, "gyro_bias": {"attachments": ["trolley"], "params": {"block": 50}}}
+    (copy / MANIFEST).write_text(json.dumps(changed))
+    reg = ModelRegistry.load(copy, precision="fp32")
+    assert reg.bias_attachments == {"trolley"} and reg.bias_params.block == 50

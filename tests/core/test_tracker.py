@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import itertools
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from ionet.core.ionet_method import trajectory_of
+from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
@@ -120,3 +123,50 @@ def test_completing_out_of_order_is_refused(registry: ModelRegistry, walk: Recor
 def test_segments_group_consecutive_attachments() -> None:
     poses = [Pose(float(i), 0, 0, 0, a) for i, a in enumerate("aabbba")]
     assert segments_of(poses) == [(0.0, 1.0, "a"), (2.0, 4.0, "b"), (5.0, 5.0, "a")]
+
+
+@pytest.fixture(scope="module")
+def biased() -> tuple[ModelRegistry, Recording]:
+    """A registry with the gyro bias stage on for every attachment, and a walk whose gyro reads
+    20 mrad/s too much about its (vertical) z axis: 0.5 rad of heading over 25 s."""
+    reg = ModelRegistry.load()
+    reg.bias_attachments = frozenset(reg.attachments)
+    w = synthesize("handheld", duration_s=25.0, seed=3)
+    return reg, replace(w, gyro=w.gyro + np.array([0.0, 0.0, 0.02]))
+
+
+def test_gyro_bias_streams_bit_for_bit_and_straightens_the_track(
+    biased: tuple[ModelRegistry, Recording], registry: ModelRegistry
+) -> None:
+    reg, w = biased
+    batch = track(reg, w.t, w.imu, attachment="handheld")
+    tracker = Tracker(reg, "handheld")
+    streamed = stream(tracker, w.t, w.imu, chunk_sizes(len(w.t), 1))
+    assert [(p.t, p.x, p.y, p.psi) for p in streamed] == [
+        (p.t, p.x, p.y, p.psi) for p in batch.poses
+    ]
+    assert batch.counters["bias_updates"] == tracker.counters["bias_updates"] >= 1
+    assert w.gt is not None
+    off = track(registry, w.t, w.imu, attachment="handheld")
+    ate = {
+        k: score(compare(trajectory_of(r.poses), w.gt)).ate
+        for k, r in (("on", batch), ("off", off))
+    }
+    assert ate["on"] < 0.7 * ate["off"]
+
+
+def test_gyro_bias_state_resumes_and_old_states_still_load(
+    biased: tuple[ModelRegistry, Recording], registry: ModelRegistry
+) -> None:
+    reg, w = biased
+    half = len(w.t) // 2 + 3
+    for r, old in ((reg, False), (registry, True)):
+        whole = stream(Tracker(r), w.t, w.imu, [len(w.t)])
+        first = Tracker(r)
+        part1 = stream(first, w.t[:half], w.imu[:half], [half])
+        state = json.loads(json.dumps(first.state_dict()))
+        if old:  # a checkpoint written before the bias stage existed
+            del state["bias"], state["tail_bias"]
+        resumed = Tracker.from_state(state, r)
+        part2 = stream(resumed, w.t[half:], w.imu[half:], [len(w.t) - half])
+        assert [(p.t, p.x, p.y) for p in part1 + part2] == [(p.t, p.x, p.y) for p in whole]

@@ -11,6 +11,8 @@ import pytest
 pytest.importorskip("torch")
 
 from ionet.training.crossval_report import (
+    bias_markdown,
+    choose_bias,
     choose_drift,
     markdown,
     resolve,
@@ -60,6 +62,38 @@ def test_drift_is_chosen_per_attachment_outside_the_test_split_only() -> None:
     assert choose_drift(r, split)["attachments"] == ["handheld"]
 
 
+def with_bias(r: list[dict]) -> list[dict]:
+    """Rows plus the gyro bias detectors: "rest" helps handheld, "short" hurts everywhere."""
+    out = list(r)
+    for row in r:
+        m = row["method"]
+        if m.startswith(("ionet_", "gt_length_", "pdr")):
+            for d, f in (("rest", 0.5 if row["attachment"] == "handheld" else 1.1), ("short", 2)):
+                out.append({**row, "method": f"{m}_{d}", "ate": row["ate"] * f})
+    return out
+
+
+def test_bias_is_chosen_on_top_of_the_drift_choice() -> None:
+    r = with_bias(rows())
+    chosen = choose_bias(r, {}, ["handheld"])
+    assert chosen["attachments"] == {"handheld": "rest"}
+    means = chosen["mean_ate_outside_test"]
+    assert set(means["trolley"]) == {"off", "rest", "short"}
+    assert means["handheld"]["rest"] == pytest.approx(0.5 * means["handheld"]["off"])
+    assert choose_bias(r, {}, ["handheld"], "on")["attachments"] == {
+        "handheld": "rest",
+        "trolley": "rest",
+    }
+    assert choose_bias(r, {}, ["handheld"], "off")["attachments"] == {}
+    s = summarise(resolve(r, ["handheld"], chosen["attachments"]))
+    plain = summarise(resolve(r, ["handheld"]))
+    ion = s["advio/handheld"]["methods"]["ionet"]["ate"]["mean"]
+    assert ion == pytest.approx(0.5 * plain["advio/handheld"]["methods"]["ionet"]["ate"]["mean"])
+    table = bias_markdown(r, ["handheld"])
+    assert "| IONet off | IONet rest | IONet short | PDR off |" in table
+    assert "| advio/handheld | 3 |" in table
+
+
 def test_summary_ratios_and_intervals() -> None:
     r = resolve(rows(), ["handheld"])
     s = summarise(r)
@@ -86,6 +120,9 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     got = run_fold(cfg, data_root, tmp_path, 2, retrain=False)
     methods = {r["method"] for r in got}
     assert {"ionet_drift", "ionet_nodrift", "pdr", "still", "gt_direction"} <= methods
+    assert {"ionet_drift_rest", "ionet_nodrift_short", "pdr_rest", "gt_length_drift_rest"} <= (
+        methods
+    )
     held = {r["sequence"].split("[")[0] for r in got}
     folds = json.loads((Path(__file__).parents[2] / "service/ionet/data/folds.json").read_text())
     fold2 = {n for n, f in folds["sequences"].items() if f == 2}

@@ -35,6 +35,16 @@ class GyroBiasParams:
     memory: int = 30  # still blocks averaged at most
 
 
+# Named detectors cross-validation compares. "rest": the phone truly still for 1 s (the
+# thresholds sit under every walking block of OxIOD, ADVIO and RIDI and above a phone at rest
+# on a trolley or in a standing walker's hand; docs/crossval.md). "short": near-still half
+# seconds with twice the tolerance, the cheap online variant for walks that never stop.
+DETECTORS: dict[str, GyroBiasParams] = {
+    "rest": GyroBiasParams(),
+    "short": GyroBiasParams(block=50, acc_std=0.1, gyro_std=0.04),
+}
+
+
 @dataclass
 class GyroBias:
     params: GyroBiasParams = field(default_factory=GyroBiasParams)

@@ -165,7 +165,9 @@ class Tracker:
             "detector": {**det, "classes": list(self.detector.classes)},
             "segment": self._segment,
             "count": self._count,
-            "tail": self._tail.tolist(),
+            # Raw samples and their bias apart: a replica without the bias stage resumes too.
+            "tail": self._tail[:, :6].tolist(),
+            "tail_bias": self._tail[:, 6:].tolist(),
             "issued": self._issued,
             "completed": self._completed,
         }
@@ -179,11 +181,12 @@ class Tracker:
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
         tr._segment, tr._count = int(state["segment"]), int(state["count"])
-        if "bias" in state:  # states saved before the bias stage have 6-column tails
+        tail = np.array(state["tail"], dtype=np.float64).reshape(-1, 6)
+        bias = np.zeros((len(tail), 3))
+        if "bias" in state:  # absent from states saved before the bias stage
             tr.bias = GyroBias.from_state(state["bias"])
-        cols = len(state["tail"][0]) if state["tail"] else 9
-        tail = np.array(state["tail"], dtype=np.float64).reshape(-1, cols)
-        tr._tail = np.hstack([tail, np.zeros((len(tail), 9 - tail.shape[1]))])
+            bias = np.array(state["tail_bias"], dtype=np.float64).reshape(-1, 3)
+        tr._tail = np.hstack([tail, bias])
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         return tr
 

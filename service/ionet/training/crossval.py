@@ -20,6 +20,7 @@ import numpy as np
 
 from ionet.core.baselines.pdr import fit_weinberg, pdr
 from ionet.core.baselines.still import still
+from ionet.core.bias import DETECTORS, GyroBias
 from ionet.core.folds import fold_table, load_folds
 from ionet.core.integrate import Trajectory
 from ionet.core.ionet_method import trajectory_of
@@ -35,8 +36,10 @@ from ionet.training.train import CHECKPOINT, TrainConfig, fit
 
 log = logging.getLogger("ionet.crossval")
 MODEL_NAME = "fold-joint"
-# Every held-out segment is scored with and without heading drift elimination (core.drift);
-# crossval_report picks per attachment on the recordings outside the test split.
+# Every held-out segment is scored with and without heading drift elimination (core.drift)
+# and, unless switched off, with each gyro bias detector (core.bias; methods "ionet_drift_rest"
+# etc., "pdr_rest" for PDR on the same corrected gyro); crossval_report picks per attachment
+# on the recordings outside the test split.
 VARIANTS = {"drift": frozenset(ATTACHMENTS), "nodrift": frozenset()}
 
 
@@ -89,21 +92,36 @@ def ionet_track(registry: ModelRegistry, rec: Recording) -> Trajectory:
 
 
 def score_fold(
-    registry: ModelRegistry, test: list[Recording], train: list[Recording], fold: int
+    registry: ModelRegistry,
+    test: list[Recording],
+    train: list[Recording],
+    fold: int,
+    bias: bool = True,
 ) -> list[dict[str, Any]]:
     """One row per (held-out segment, method)."""
     k = fit_weinberg(train).k
+    detectors = {"": None, **(DETECTORS if bias else {})}
     rows = []
     for rec in test:
         assert rec.gt is not None
-        tracks = {"pdr": pdr(rec, k=k), "still": still(rec)}
-        for variant, attachments in VARIANTS.items():
-            registry.drift_attachments = attachments
-            model = ionet_track(registry, rec)
-            tracks[f"ionet_{variant}"] = model
-            tracks[f"gt_length_{variant}"] = oracle(model, rec, "direction")
-        # The model's length along the true direction: the same for both variants.
-        tracks["gt_direction"] = oracle(model, rec, "length")
+        tracks = {"still": still(rec)}
+        for name, params in detectors.items():
+            tail = f"_{name}" if name else ""
+            registry.bias_attachments = frozenset(ATTACHMENTS) if params else frozenset()
+            src = rec
+            if params:
+                registry.bias_params = params
+                # The same causal estimate the tracker makes, on the segment's grid samples.
+                src = replace(rec, gyro=rec.gyro - GyroBias(params).push(rec.imu))
+            tracks[f"pdr{tail}"] = pdr(src, k=k)
+            for variant, attachments in VARIANTS.items():
+                registry.drift_attachments = attachments
+                model = ionet_track(registry, rec)
+                tracks[f"ionet_{variant}{tail}"] = model
+                tracks[f"gt_length_{variant}{tail}"] = oracle(model, rec, "direction")
+            if not params:
+                # The model's length along the true direction (it hardly sees the bias).
+                tracks["gt_direction"] = oracle(model, rec, "length")
         for method, traj in tracks.items():
             s = score(compare(traj, rec.gt))
             rows.append(
@@ -120,7 +138,9 @@ def score_fold(
     return rows
 
 
-def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) -> list[dict]:
+def run_fold(
+    cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool, bias: bool = True
+) -> list[dict]:
     """Train (unless a checkpoint is there), export and score one fold; rows also to disk."""
     logging.basicConfig(
         level=logging.INFO,
@@ -139,7 +159,7 @@ def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) 
     registry = export_fold(run)
     test = grid(select(recs, "test", table))
     train = grid(select(recs, "train", table))
-    rows = score_fold(registry, test, train, fold)
+    rows = score_fold(registry, test, train, fold, bias)
     (run / "scores.json").write_text(json.dumps(rows, indent=1))
     log.info("done in %.0f s: %d held-out segments", time.monotonic() - t0, len(test))
     return rows

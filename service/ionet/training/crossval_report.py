@@ -31,18 +31,84 @@ def choose_drift(rows: list[dict[str, Any]], split: dict[str, Any]) -> dict[str,
     return {"attachments": chosen, "mean_ate_outside_test": means}
 
 
-def resolve(rows: list[dict[str, Any]], drift: list[str]) -> list[dict[str, Any]]:
+def choose_bias(
+    rows: list[dict[str, Any]], split: dict[str, Any], drift: list[str], mode: str = "choose"
+) -> dict[str, Any]:
+    """Gyro bias detector (core.bias) per attachment, on top of the drift choice: "choose" takes
+    the detector with the lowest mean ATE outside the test split where it beats none, "on" the
+    at-rest detector everywhere, "off" none."""
+    seen: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        a, m = r["attachment"], r["method"]
+        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
+        if (m == stem or m.startswith(f"{stem}_")) and split.get(
+            base_name(r["sequence"])
+        ) != "test":
+            seen[a][m.removeprefix(stem).removeprefix("_") or "off"].append(r["ate"])
+    means = {a: {d: float(np.mean(v)) for d, v in per.items()} for a, per in sorted(seen.items())}
+    chosen: dict[str, str] = {}
+    for a, m in means.items():
+        if mode == "on" and "rest" in m:
+            chosen[a] = "rest"
+        elif mode == "choose":
+            best = min(m, key=lambda d: m[d])
+            if best != "off":
+                chosen[a] = best
+    return {"attachments": chosen, "mean_ate_outside_test": means}
+
+
+def resolve(
+    rows: list[dict[str, Any]], drift: list[str], bias: dict[str, str] | None = None
+) -> list[dict[str, Any]]:
     """Rows with "ionet" and "gt_length" taken from the variant chosen per attachment."""
+    bias = bias or {}
     out = []
     for r in rows:
-        m = r["method"]
+        m, a = r["method"], r["attachment"]
         for stem in ("ionet", "gt_length"):
             if m.startswith(f"{stem}_"):
-                want = "drift" if r["attachment"] in drift else "nodrift"
+                want = "drift" if a in drift else "nodrift"
+                want += f"_{bias[a]}" if a in bias else ""
                 if m == f"{stem}_{want}":
                     out.append({**r, "method": stem})
         out.append(r)
     return out
+
+
+def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
+    """Mean ATE and RPE10 per group with each gyro bias detector (or none), IONet (the drift
+    choice applied) and PDR on the same corrected gyro."""
+    detectors = sorted(
+        {r["method"].removeprefix("pdr_") for r in rows if r["method"].startswith("pdr_")}
+    )
+    cols = ["off", *detectors]
+    per: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        a, m = r["attachment"], r["method"]
+        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
+        for d in cols:
+            tail = "" if d == "off" else f"_{d}"
+            for method, name in ((f"{stem}{tail}", "ionet"), (f"pdr{tail}", "pdr")):
+                if m == method:
+                    for g in (r["source"], f"{r['source']}/{a}", "all"):
+                        per[g][f"{name}:{d}"].append(r)
+    order = sorted(per, key=lambda g: (g == "all", "/" in g, g))
+    head = " | ".join(f"{n} {d}" for n in ("IONet", "PDR") for d in cols)
+    lines = []
+    for metric, title in (("ate", "ATE [m]"), ("rpe10", "RPE10 [m]")):
+        lines += [
+            f"\nGyro bias, {title}: mean over held-out segments, by detector (off: none)\n",
+            f"| group | n | {head} |",
+            "|---|---|" + "---|" * (2 * len(cols)),
+        ]
+        for g in order:
+            cells = []
+            for n in ("ionet", "pdr"):
+                for d in cols:
+                    v = [r[metric] for r in per[g][f"{n}:{d}"] if r[metric] is not None]
+                    cells.append(f"{np.mean(v):.2f}" if v else "-")
+            lines.append(f"| {g} | {len(per[g]['ionet:off'])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _resample_means(values: np.ndarray, idx: np.ndarray) -> np.ndarray:

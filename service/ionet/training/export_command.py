@@ -15,12 +15,14 @@ import json
 import logging
 import platform
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ionet.cli_errors import CommandError
+from ionet.core.bias import DETECTORS
 from ionet.core.features import FeatureSpec
 from ionet.core.integrate import integrate
 from ionet.core.recording import ATTACHMENTS
@@ -118,6 +120,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="ATTACHMENT",
         help="enable heading drift elimination (core.drift) for this attachment; repeatable",
+    )
+    p.add_argument(
+        "--gyro-bias",
+        action="append",
+        default=[],
+        metavar="ATTACHMENT",
+        help="subtract the gyro bias estimated at rest (core.bias) for this attachment; repeatable",
+    )
+    p.add_argument(
+        "--gyro-bias-detector",
+        choices=sorted(DETECTORS),
+        default="rest",
+        help="stillness detector of --gyro-bias (core.bias.DETECTORS; default %(default)s)",
     )
     p.add_argument(
         "--precision",
@@ -334,6 +349,14 @@ def run(args: argparse.Namespace) -> int:
         classifier_entry(args.classifier, out) if args.classifier else old_classifier
     )
     manifest["heading_drift"] = {"attachments": sorted(args.drift)} if args.drift else None
+    manifest["gyro_bias"] = (
+        {
+            "attachments": sorted(args.gyro_bias),
+            "params": asdict(DETECTORS[args.gyro_bias_detector]),
+        }
+        if args.gyro_bias
+        else None
+    )
 
     # Batch invariance, measured on the handheld default: 64 windows of different test
     # recordings (as the cross-session batcher mixes devices) and one whole test sequence.
