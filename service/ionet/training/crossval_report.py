@@ -75,14 +75,24 @@ def resolve(
     return out
 
 
+def _paired_ratio(a: np.ndarray, b: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """mean(a) / mean(b) over the pairs where both are defined, with a bootstrap 95 % interval."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    j = np.random.default_rng(seed).integers(len(a), size=(BOOTSTRAP, len(a)))
+    lo, hi = np.percentile(a[j].mean(axis=1) / b[j].mean(axis=1), [2.5, 97.5])
+    return float(a.mean() / b.mean()), float(lo), float(hi)
+
+
 def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
-    """Mean ATE and RPE10 per group with each gyro bias detector (or none), IONet (the drift
-    choice applied) and PDR on the same corrected gyro."""
+    """Mean ATE and RPE10 per group with each gyro bias detector or none ("off"), for IONet
+    (the drift choice applied) and PDR on the same corrected gyro; with a detector, also its
+    ratio to "off" on the same segments [paired bootstrap 95 % interval]."""
     detectors = sorted(
         {r["method"].removeprefix("pdr_") for r in rows if r["method"].startswith("pdr_")}
     )
     cols = ["off", *detectors]
-    per: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(lambda: defaultdict(list))
+    per: dict[str, dict[str, dict[str, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
     for r in rows:
         a, m = r["attachment"], r["method"]
         stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
@@ -91,23 +101,35 @@ def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
             for method, name in ((f"{stem}{tail}", "ionet"), (f"pdr{tail}", "pdr")):
                 if m == method:
                     for g in (r["source"], f"{r['source']}/{a}", "all"):
-                        per[g][f"{name}:{d}"].append(r)
+                        per[g][f"{name}:{d}"][r["sequence"]] = r
     order = sorted(per, key=lambda g: (g == "all", "/" in g, g))
     head = " | ".join(f"{n} {d}" for n in ("IONet", "PDR") for d in cols)
     lines = []
     for metric, title in (("ate", "ATE [m]"), ("rpe10", "RPE10 [m]")):
         lines += [
-            f"\nGyro bias, {title}: mean over held-out segments, by detector (off: none)\n",
+            f"\nGyro bias, {title}: mean over held-out segments by detector (off: none); "
+            "(detector / off [paired 95 % interval])\n",
             f"| group | n | {head} |",
             "|---|---|" + "---|" * (2 * len(cols)),
         ]
         for g in order:
+            seqs = sorted(per[g]["ionet:off"])
+
+            def values(key: str) -> np.ndarray:
+                got = [per[g][key][q][metric] for q in seqs]
+                return np.array([np.nan if v is None else v for v in got], dtype=np.float64)
+
             cells = []
             for n in ("ionet", "pdr"):
+                off = values(f"{n}:off")
                 for d in cols:
-                    v = [r[metric] for r in per[g][f"{n}:{d}"] if r[metric] is not None]
-                    cells.append(f"{np.mean(v):.2f}" if v else "-")
-            lines.append(f"| {g} | {len(per[g]['ionet:off'])} | " + " | ".join(cells) + " |")
+                    v = values(f"{n}:{d}")
+                    cell = f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "-"
+                    if d != "off" and np.isfinite(v).any():
+                        ratio, lo, hi = _paired_ratio(v, off)
+                        cell += f" ({ratio:.2f} [{lo:.2f}, {hi:.2f}])"
+                    cells.append(cell)
+            lines.append(f"| {g} | {len(seqs)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
