@@ -84,6 +84,11 @@ def _paired_ratio(a: np.ndarray, b: np.ndarray, seed: int = 0) -> tuple[float, f
     return float(a.mean() / b.mean()), float(lo), float(hi)
 
 
+def _column(by_seq: dict[str, dict[str, Any]], seqs: list[str], metric: str) -> np.ndarray:
+    got = [by_seq[q][metric] for q in seqs]
+    return np.array([np.nan if v is None else v for v in got], dtype=np.float64)
+
+
 def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
     """Mean ATE and RPE10 per group with each gyro bias detector or none ("off"), for IONet
     (the drift choice applied) and PDR on the same corrected gyro; with a detector, also its
@@ -114,16 +119,11 @@ def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
         ]
         for g in order:
             seqs = sorted(per[g]["ionet:off"])
-
-            def values(key: str) -> np.ndarray:
-                got = [per[g][key][q][metric] for q in seqs]
-                return np.array([np.nan if v is None else v for v in got], dtype=np.float64)
-
             cells = []
             for n in ("ionet", "pdr"):
-                off = values(f"{n}:off")
+                off = _column(per[g][f"{n}:off"], seqs, metric)
                 for d in cols:
-                    v = values(f"{n}:{d}")
+                    v = _column(per[g][f"{n}:{d}"], seqs, metric)
                     cell = f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "-"
                     if d != "off" and np.isfinite(v).any():
                         ratio, lo, hi = _paired_ratio(v, off)
