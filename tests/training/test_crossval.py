@@ -76,7 +76,7 @@ def with_bias(r: list[dict]) -> list[dict]:
 def test_bias_is_chosen_on_top_of_the_drift_choice() -> None:
     r = with_bias(rows())
     chosen = choose_bias(r, {}, ["handheld"])
-    assert chosen["attachments"] == {"handheld": "rest"}
+    assert chosen["attachments"] == {"handheld": "rest"} and chosen["detector"] == "rest"
     means = chosen["mean_ate_outside_test"]
     assert set(means["trolley"]) == {"off", "rest", "short"}
     assert means["handheld"]["rest"] == pytest.approx(0.5 * means["handheld"]["off"])
@@ -85,6 +85,12 @@ def test_bias_is_chosen_on_top_of_the_drift_choice() -> None:
         "trolley": "rest",
     }
     assert choose_bias(r, {}, ["handheld"], "off")["attachments"] == {}
+    # One detector for the manifest: "short" saving more on trolley outweighs "rest" on
+    # handheld, so handheld goes without.
+    for row in r:
+        if row["attachment"] == "trolley" and row["method"] == "ionet_nodrift_short":
+            row["ate"] *= 0.1
+    assert choose_bias(r, {}, ["handheld"])["attachments"] == {"trolley": "short"}
     s = summarise(resolve(r, ["handheld"], chosen["attachments"]))
     plain = summarise(resolve(r, ["handheld"]))
     ion = s["advio/handheld"]["methods"]["ionet"]["ate"]["mean"]

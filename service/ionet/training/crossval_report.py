@@ -34,27 +34,37 @@ def choose_drift(rows: list[dict[str, Any]], split: dict[str, Any]) -> dict[str,
 def choose_bias(
     rows: list[dict[str, Any]], split: dict[str, Any], drift: list[str], mode: str = "choose"
 ) -> dict[str, Any]:
-    """Gyro bias detector (core.bias) per attachment, on top of the drift choice: "choose" takes
-    the detector with the lowest mean ATE outside the test split where it beats none, "on" the
-    at-rest detector everywhere, "off" none."""
+    """Gyro bias (core.bias) on top of the drift choice, judged on recordings outside the test
+    split. A device has one gyro and the manifest one detector, switched on per attachment:
+    "choose" takes the detector whose attachments (those where it lowers mean ATE) save the
+    most ATE in total; "on" the at-rest detector for every attachment; "off" none."""
     seen: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
         a, m = r["attachment"], r["method"]
         stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
-        if (m == stem or m.startswith(f"{stem}_")) and split.get(
-            base_name(r["sequence"])
-        ) != "test":
+        outside = split.get(base_name(r["sequence"])) != "test"
+        if outside and (m == stem or m.startswith(f"{stem}_")):
             seen[a][m.removeprefix(stem).removeprefix("_") or "off"].append(r["ate"])
     means = {a: {d: float(np.mean(v)) for d, v in per.items()} for a, per in sorted(seen.items())}
-    chosen: dict[str, str] = {}
-    for a, m in means.items():
-        if mode == "on" and "rest" in m:
-            chosen[a] = "rest"
-        elif mode == "choose":
-            best = min(m, key=lambda d: m[d])
-            if best != "off":
-                chosen[a] = best
-    return {"attachments": chosen, "mean_ate_outside_test": means}
+    saved: dict[str, float] = defaultdict(float)  # total ATE saved per detector [m]
+    helps: dict[str, list[str]] = defaultdict(list)
+    for a, per in seen.items():
+        for d, v in per.items():
+            if d != "off" and np.mean(v) < np.mean(per["off"]):
+                saved[d] += float(np.sum(per["off"]) - np.sum(v))
+                helps[d].append(a)
+    detector = None
+    if mode == "on":
+        detector, helps["rest"] = "rest", sorted(seen)
+    elif mode == "choose" and saved:
+        detector = max(saved, key=lambda d: saved[d])
+    chosen = {a: detector for a in sorted(helps[detector])} if detector else {}
+    return {
+        "detector": detector,
+        "attachments": chosen,
+        "ate_saved_outside_test": dict(saved),
+        "mean_ate_outside_test": means,
+    }
 
 
 def resolve(
