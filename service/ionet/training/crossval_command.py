@@ -50,8 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=("off", "on", "choose"),
         default="choose",
         help="gyro bias at rest (core.bias): off (not scored), on (the at-rest detector for "
-        "every attachment), choose (per attachment, by mean ATE outside the test split; "
-        "default %(default)s)",
+        "every attachment), choose (the detector saving the most ATE outside the test split, "
+        "on where it lowers the mean; default %(default)s)",
     )
     p.set_defaults(run=run)
 
