@@ -31,18 +31,116 @@ def choose_drift(rows: list[dict[str, Any]], split: dict[str, Any]) -> dict[str,
     return {"attachments": chosen, "mean_ate_outside_test": means}
 
 
-def resolve(rows: list[dict[str, Any]], drift: list[str]) -> list[dict[str, Any]]:
+def choose_bias(
+    rows: list[dict[str, Any]], split: dict[str, Any], drift: list[str], mode: str = "choose"
+) -> dict[str, Any]:
+    """Gyro bias (core.bias) on top of the drift choice, judged on recordings outside the test
+    split. A device has one gyro and the manifest one detector, switched on per attachment:
+    "choose" takes the detector whose attachments (those where it lowers mean ATE) save the
+    most ATE in total; "on" the at-rest detector for every attachment; "off" none."""
+    seen: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        a, m = r["attachment"], r["method"]
+        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
+        outside = split.get(base_name(r["sequence"])) != "test"
+        if outside and (m == stem or m.startswith(f"{stem}_")):
+            seen[a][m.removeprefix(stem).removeprefix("_") or "off"].append(r["ate"])
+    means = {a: {d: float(np.mean(v)) for d, v in per.items()} for a, per in sorted(seen.items())}
+    saved: dict[str, float] = defaultdict(float)  # total ATE saved per detector [m]
+    helps: dict[str, list[str]] = defaultdict(list)
+    for a, per in seen.items():
+        for d, v in per.items():
+            if d != "off" and np.mean(v) < np.mean(per["off"]):
+                saved[d] += float(np.sum(per["off"]) - np.sum(v))
+                helps[d].append(a)
+    detector = None
+    if mode == "on":
+        detector, helps["rest"] = "rest", sorted(seen)
+    elif mode == "choose" and saved:
+        detector = max(saved, key=lambda d: saved[d])
+    chosen = {a: detector for a in sorted(helps[detector])} if detector else {}
+    return {
+        "detector": detector,
+        "attachments": chosen,
+        "ate_saved_outside_test": dict(saved),
+        "mean_ate_outside_test": means,
+    }
+
+
+def resolve(
+    rows: list[dict[str, Any]], drift: list[str], bias: dict[str, str] | None = None
+) -> list[dict[str, Any]]:
     """Rows with "ionet" and "gt_length" taken from the variant chosen per attachment."""
+    bias = bias or {}
     out = []
     for r in rows:
-        m = r["method"]
+        m, a = r["method"], r["attachment"]
         for stem in ("ionet", "gt_length"):
             if m.startswith(f"{stem}_"):
-                want = "drift" if r["attachment"] in drift else "nodrift"
+                want = "drift" if a in drift else "nodrift"
+                want += f"_{bias[a]}" if a in bias else ""
                 if m == f"{stem}_{want}":
                     out.append({**r, "method": stem})
         out.append(r)
     return out
+
+
+def _paired_ratio(a: np.ndarray, b: np.ndarray, seed: int = 0) -> tuple[float, float, float]:
+    """mean(a) / mean(b) over the pairs where both are defined, with a bootstrap 95 % interval."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b = a[ok], b[ok]
+    j = np.random.default_rng(seed).integers(len(a), size=(BOOTSTRAP, len(a)))
+    lo, hi = np.percentile(a[j].mean(axis=1) / b[j].mean(axis=1), [2.5, 97.5])
+    return float(a.mean() / b.mean()), float(lo), float(hi)
+
+
+def _column(by_seq: dict[str, dict[str, Any]], seqs: list[str], metric: str) -> np.ndarray:
+    got = [by_seq[q][metric] for q in seqs]
+    return np.array([np.nan if v is None else v for v in got], dtype=np.float64)
+
+
+def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
+    """Mean ATE and RPE10 per group with each gyro bias detector or none ("off"), for IONet
+    (the drift choice applied) and PDR on the same corrected gyro; with a detector, also its
+    ratio to "off" on the same segments [paired bootstrap 95 % interval]."""
+    detectors = sorted(
+        {r["method"].removeprefix("pdr_") for r in rows if r["method"].startswith("pdr_")}
+    )
+    cols = ["off", *detectors]
+    per: dict[str, dict[str, dict[str, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
+    for r in rows:
+        a, m = r["attachment"], r["method"]
+        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
+        for d in cols:
+            tail = "" if d == "off" else f"_{d}"
+            for method, name in ((f"{stem}{tail}", "ionet"), (f"pdr{tail}", "pdr")):
+                if m == method:
+                    for g in (r["source"], f"{r['source']}/{a}", "all"):
+                        per[g][f"{name}:{d}"][r["sequence"]] = r
+    order = sorted(per, key=lambda g: (g == "all", "/" in g, g))
+    head = " | ".join(f"{n} {d}" for n in ("IONet", "PDR") for d in cols)
+    lines = []
+    for metric, title in (("ate", "ATE [m]"), ("rpe10", "RPE10 [m]")):
+        lines += [
+            f"\nGyro bias, {title}: mean over held-out segments by detector (off: none); "
+            "(detector / off [paired 95 % interval])\n",
+            f"| group | n | {head} |",
+            "|---|---|" + "---|" * (2 * len(cols)),
+        ]
+        for g in order:
+            seqs = sorted(per[g]["ionet:off"])
+            cells = []
+            for n in ("ionet", "pdr"):
+                off = _column(per[g][f"{n}:off"], seqs, metric)
+                for d in cols:
+                    v = _column(per[g][f"{n}:{d}"], seqs, metric)
+                    cell = f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "-"
+                    if d != "off" and np.isfinite(v).any():
+                        ratio, lo, hi = _paired_ratio(v, off)
+                        cell += f" ({ratio:.2f} [{lo:.2f}, {hi:.2f}])"
+                    cells.append(cell)
+            lines.append(f"| {g} | {len(seqs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _resample_means(values: np.ndarray, idx: np.ndarray) -> np.ndarray:
