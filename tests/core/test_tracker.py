@@ -135,8 +135,16 @@ def biased() -> tuple[ModelRegistry, Recording]:
     return reg, replace(w, gyro=w.gyro + np.array([0.0, 0.0, 0.02]))
 
 
+@pytest.fixture(scope="module")
+def unbiased() -> ModelRegistry:
+    """The shipped models with the gyro bias stage off."""
+    reg = ModelRegistry.load()
+    reg.bias_attachments = frozenset()
+    return reg
+
+
 def test_gyro_bias_streams_bit_for_bit_and_straightens_the_track(
-    biased: tuple[ModelRegistry, Recording], registry: ModelRegistry
+    biased: tuple[ModelRegistry, Recording], unbiased: ModelRegistry
 ) -> None:
     reg, w = biased
     batch = track(reg, w.t, w.imu, attachment="handheld")
@@ -147,7 +155,7 @@ def test_gyro_bias_streams_bit_for_bit_and_straightens_the_track(
     ]
     assert batch.counters["bias_updates"] == tracker.counters["bias_updates"] >= 1
     assert w.gt is not None
-    off = track(registry, w.t, w.imu, attachment="handheld")
+    off = track(unbiased, w.t, w.imu, attachment="handheld")
     ate = {
         k: score(compare(trajectory_of(r.poses), w.gt)).ate
         for k, r in (("on", batch), ("off", off))
@@ -156,11 +164,11 @@ def test_gyro_bias_streams_bit_for_bit_and_straightens_the_track(
 
 
 def test_gyro_bias_state_resumes_and_old_states_still_load(
-    biased: tuple[ModelRegistry, Recording], registry: ModelRegistry
+    biased: tuple[ModelRegistry, Recording], unbiased: ModelRegistry
 ) -> None:
     reg, w = biased
     half = len(w.t) // 2 + 3
-    for r, old in ((reg, False), (registry, True)):
+    for r, old in ((reg, False), (unbiased, True)):
         whole = stream(Tracker(r), w.t, w.imu, [len(w.t)])
         first = Tracker(r)
         part1 = stream(first, w.t[:half], w.imu[:half], [half])
