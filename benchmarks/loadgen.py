@@ -33,7 +33,7 @@ RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
 RATE_HZ = 100
 FRAME = 10  # samples per frame
 PERIOD = FRAME / RATE_HZ  # 0.1 s: one frame, one stride
-DEVICE_T0 = 1000.0  # device clock at a stream's first sample
+DEVICE_T0 = 1000.0  # device clock at a stream's first sample (plus the device's `clock_s`)
 SLOT = 0.002  # send-schedule granularity [s]: at most 50 wake-ups per 0.1 s period
 
 
@@ -55,10 +55,10 @@ class Device:
     refused_after: float = 0.0  # seconds from connecting to the refusal
 
 
-def device_records(source: np.ndarray, offset: int, n_samples: int) -> np.ndarray:
+def device_records(source: np.ndarray, offset: int, n_samples: int, t0: float) -> np.ndarray:
     """`n_samples` records on a uniform 100 Hz clock, values from `source` (wrapping round)."""
     rec = np.zeros(n_samples, RECORD)
-    rec["t"] = DEVICE_T0 + np.arange(n_samples) / RATE_HZ
+    rec["t"] = t0 + np.arange(n_samples) / RATE_HZ
     idx = (offset + np.arange(n_samples)) % len(source)
     rec["imu"] = source[idx]
     return rec
@@ -84,7 +84,7 @@ async def _receive(dev: Device) -> None:
             msg = json.loads(raw)
             kind = msg.get("type")
             if kind == "pose":
-                k = round((msg["t"] - DEVICE_T0) * RATE_HZ / FRAME)
+                k = round((msg["t"] - dev.records["t"][0]) * RATE_HZ / FRAME)
                 if 0 <= k < n and np.isnan(received[k]):
                     received[k] = now
                 else:
@@ -190,7 +190,9 @@ async def run(config: dict) -> dict:
         speed = float(spec.get("speed", 1.0))
         n = int(n_frames * speed)
         devices.append(Device(
-            spec["id"], device_records(src, int(spec["offset"]), n * FRAME),
+            # Phones' clocks differ: each device starts at a time of its own.
+            spec["id"], device_records(src, int(spec["offset"]), n * FRAME,
+                                       DEVICE_T0 + float(spec.get("clock_s", 0.0))),
             float(spec["phase"]), np.full(n, np.nan), np.full(n, np.nan), speed=speed,
             tag=spec.get("tag", "device"),
         ))  # fmt: skip

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from ionet.core.packed import pack, unpack
+
 
 @dataclass(frozen=True)
 class GyroBiasParams:
@@ -96,7 +98,7 @@ class GyroBias:
             "params": asdict(self.params),
             "bias": list(self.bias),
             "weight": self.weight,
-            "pending": self.pending.tolist(),
+            "pending": pack(self.pending),
             "updates": self.updates,
         }
 
@@ -106,6 +108,6 @@ class GyroBias:
             params=GyroBiasParams(**state["params"]),
             bias=[float(v) for v in state["bias"]],
             weight=int(state["weight"]),
-            pending=np.array(state["pending"], dtype=np.float64).reshape(-1, 6),
+            pending=unpack(state["pending"], 6),
             updates=int(state["updates"]),
         )

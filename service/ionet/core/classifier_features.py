@@ -12,6 +12,8 @@ about the vertical compared with about the horizontal axes.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ionet.core.windows import RATE_HZ
@@ -43,47 +45,60 @@ FEATURE_NAMES: tuple[str, ...] = (
 )
 
 
+@functools.cache
+def _band_matrix(length: int, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """[F, bands] 0/1 band membership of the rfft bins, and [F] ones but for the DC bin."""
+    freq = np.fft.rfftfreq(length, 1.0 / rate_hz)
+    bands = np.stack([(freq >= lo) & (freq < hi) for lo, hi in BANDS_HZ], axis=1)
+    not_dc = np.ones(len(freq))
+    not_dc[0] = 0.0
+    return bands.astype(np.float64), not_dc
+
+
 def _band_shares(x: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Share of each band in the detrended signal's power [B, bands], and log total power."""
-    x = x - x.mean(axis=1, keepdims=True)
-    power = np.abs(np.fft.rfft(x, axis=1)) ** 2
-    freq = np.fft.rfftfreq(x.shape[1], 1.0 / rate_hz)
-    total = power[:, 1:].sum(axis=1) + 1e-9
-    shares = np.stack(
-        [power[:, (freq >= lo) & (freq < hi)].sum(axis=1) for lo, hi in BANDS_HZ], axis=1
-    )
-    return shares / total[:, None], np.log(total)
+    """Share of each band in the detrended signals' power [B, S, bands], and log total power
+    [B, S], for signals x [B, S, T] (sums over bins as products: few numpy calls)."""
+    spec = np.fft.rfft(x - x.mean(axis=-1, keepdims=True), axis=-1)
+    power = spec.real**2 + spec.imag**2
+    bands, not_dc = _band_matrix(x.shape[-1], rate_hz)
+    total = power @ not_dc + 1e-9
+    return (power @ bands) / total[..., None], np.log(total)
 
 
 def window_features(windows: np.ndarray, rate_hz: float = RATE_HZ) -> np.ndarray:
-    """[B, len(FEATURE_NAMES)] float32 features from raw wire-convention windows [B, T, 6]."""
+    """[B, len(FEATURE_NAMES)] float32 features from raw wire-convention windows [B, T, 6].
+
+    Written for few numpy calls per batch: the classifier scores windows one stream at a
+    time, where per-call overhead, not arithmetic, is the cost.
+    """
     w = np.asarray(windows, dtype=np.float64)
     if w.ndim != 3 or w.shape[2] != 6:
         raise ValueError(f"windows must be [B, T, 6], got {w.shape}")
-    acc, gyro = w[:, :, :3], w[:, :, 3:6]
-    mean_acc = acc.mean(axis=1)
-    up = mean_acc / np.maximum(np.linalg.norm(mean_acc, axis=1, keepdims=True), 1e-9)
-    acc_norm = np.linalg.norm(acc, axis=2)
-    gyro_norm = np.linalg.norm(gyro, axis=2)
-    acc_vert = np.einsum("btj,bj->bt", acc, up)
-    acc_horiz = np.linalg.norm(acc - acc_vert[:, :, None] * up[:, None, :], axis=2)
-    gyro_vert = np.einsum("btj,bj->bt", gyro, up)
-    gyro_horiz = np.linalg.norm(gyro - gyro_vert[:, :, None] * up[:, None, :], axis=2)
-    acc_bands, acc_power = _band_shares(acc_norm, rate_hz)
-    gyro_bands, gyro_power = _band_shares(gyro_norm, rate_hz)
+    sensors = w.reshape(len(w), -1, 2, 3).transpose(0, 2, 1, 3)  # [B, 2 (acc, gyro), T, 3]
+    mean_acc = sensors[:, 0].mean(axis=1)
+    up = mean_acc / np.maximum(np.sqrt((mean_acc * mean_acc).sum(axis=1, keepdims=True)), 1e-9)
+    norm = np.sqrt((sensors * sensors).sum(axis=3))  # [B, 2, T]
+    vert = sensors @ up[:, None, :, None]  # [B, 2, T, 1]
+    horiz = sensors - vert * up[:, None, None, :]
+    horiz_norm = np.sqrt((horiz * horiz).sum(axis=3))  # [B, 2, T]
+    # Rows: acc norm, gyro norm, acc vertical, gyro vertical, acc horizontal, gyro horizontal.
+    sig = np.concatenate([norm, vert[..., 0], horiz_norm], axis=1)  # [B, 6, T]
+    mean = sig.mean(axis=2)
+    dev = sig - mean[:, :, None]
+    std = np.sqrt((dev * dev).mean(axis=2))
+    shares, power = _band_shares(norm, rate_hz)
     cols = [
         up,
-        acc_norm.mean(axis=1, keepdims=True),
-        acc_norm.std(axis=1, keepdims=True),
-        acc_vert.std(axis=1, keepdims=True),
-        acc_horiz.std(axis=1, keepdims=True),
-        gyro_norm.mean(axis=1, keepdims=True),
-        gyro_norm.std(axis=1, keepdims=True),
-        gyro_vert.std(axis=1, keepdims=True),
-        gyro_horiz.mean(axis=1, keepdims=True),
-        acc_power[:, None],
-        gyro_power[:, None],
-        acc_bands,
-        gyro_bands,
+        mean[:, 0:1],  # acc_norm_mean
+        std[:, 0:1],  # acc_norm_std
+        std[:, 2:3],  # acc_vert_std
+        std[:, 4:5],  # acc_horiz_std
+        mean[:, 1:2],  # gyro_norm_mean
+        std[:, 1:2],  # gyro_norm_std
+        std[:, 3:4],  # gyro_vert_std
+        mean[:, 5:6],  # gyro_horiz_mean
+        power,  # log_acc_power, log_gyro_power
+        shares[:, 0],
+        shares[:, 1],
     ]
     return np.concatenate(cols, axis=1).astype(np.float32)

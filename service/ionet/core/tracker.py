@@ -24,9 +24,10 @@ from ionet.core.attachment import AttachmentDetector
 from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
 from ionet.core.integrate import Integrator
+from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
-from ionet.core.windows import STRIDE, WINDOW, windows_at
+from ionet.core.windows import RATE_HZ, STRIDE, WINDOW, windows_at
 
 
 @dataclass
@@ -81,6 +82,7 @@ class Tracker:
         self._count = 0  # grid samples seen in the current segment
         # The segment's last window-1 grid samples, each with the bias estimate it was given.
         self._tail = np.zeros((0, 9))
+        self._phase: int | None = None  # which windows the classifier scores (see push)
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
 
@@ -120,8 +122,13 @@ class Tracker:
             if len(ends):
                 both = windows_at(hist, ends - base, self.window)
                 wins = both[:, :, :6].astype(np.float32)
-                # By the window's index in the stream, so chunking does not change which.
-                scored = (self._issued + np.arange(len(ends))) % self.every == 0
+                # By the window's index in the stream, so chunking does not change which; at a
+                # phase from the stream's own clock, so that streams do not all score at once.
+                if self._phase is None:
+                    self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
+                scored = (self._issued + self._phase + np.arange(len(ends))) % self.every == 0
+                if self.detector.current is None:
+                    scored[0] = True  # the first window is scored: a class from the start
                 proba = self._classify(wins[scored])
                 rows = np.cumsum(scored) - 1
                 for j, end in enumerate(ends):
@@ -176,10 +183,11 @@ class Tracker:
             "segment": self._segment,
             "count": self._count,
             # Raw samples and their bias apart: a replica without the bias stage resumes too.
-            "tail": self._tail[:, :6].tolist(),
-            "tail_bias": self._tail[:, 6:].tolist(),
+            "tail": pack(self._tail[:, :6]),
+            "tail_bias": pack(self._tail[:, 6:]),
             "issued": self._issued,
             "completed": self._completed,
+            "phase": self._phase,
         }
 
     @classmethod
@@ -191,13 +199,14 @@ class Tracker:
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
         tr._segment, tr._count = int(state["segment"]), int(state["count"])
-        tail = np.array(state["tail"], dtype=np.float64).reshape(-1, 6)
+        tail = unpack(state["tail"], 6)
         bias = np.zeros((len(tail), 3))
         if "bias" in state:  # absent from states saved before the bias stage
             tr.bias = GyroBias.from_state(state["bias"])
-            bias = np.array(state["tail_bias"], dtype=np.float64).reshape(-1, 3)
+            bias = unpack(state["tail_bias"], 3)
         tr._tail = np.hstack([tail, bias])
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
+        tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
         return tr
 
 

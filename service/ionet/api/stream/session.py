@@ -15,6 +15,7 @@ import json
 import logging
 import time
 import uuid
+import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -72,7 +73,9 @@ class Session:
         self.retired = False  # replaced: its state is no longer the device's
         self.draining = False  # the server is stopping: frames are left for the resume
         self.done = asyncio.Event()  # set once closed and checkpointed
-        self._since_checkpoint = 0  # strides completed since the last checkpoint
+        # Strides completed since the last checkpoint, started at a phase of the device's own
+        # so that streams opened together do not all checkpoint in the same event-loop turn.
+        self._since_checkpoint = zlib.crc32(device_id.encode()) % checkpoint_every
         self.saved_t: float | None = None  # resume_t of the last checkpoint saved
         self._broken = False  # inference failed: the state is not to be trusted
         self.registry = registry
