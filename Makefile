@@ -43,6 +43,7 @@ evaluate: $(BIN)/.runtime
 bench: $(BIN)/.dev
 	$(BIN)/pip install -q -e '.[bench]'
 	$(BIN)/python -m benchmarks.stream_load
+	$(BIN)/python -m benchmarks.overload
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache
