@@ -72,9 +72,11 @@ def sensorserver(rows: np.ndarray, gyro_offset_ns: int, close: int = 1000) -> It
     assert all(p.startswith("/sensors/connect?types=") for p in requests), requests
 
 
-def run_bridge(server: Server, phone: str, out: Path, device: str) -> subprocess.CompletedProcess:
+def run_bridge(
+    server: Server, phone: str, out: Path, device: str, *extra: str
+) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "ionet.cli", "bridge", "sensorserver", phone,
-           "--url", server.ws, "--device-id", device, "--out", str(out)]  # fmt: skip
+           "--url", server.ws, "--device-id", device, "--out", str(out), *extra]  # fmt: skip
     return subprocess.run(cmd, cwd=ROOT, env=child_env(), capture_output=True, text=True,
                           timeout=120)  # fmt: skip
 
@@ -96,7 +98,10 @@ def test_bridge_streams_sensorserver_events_as_rest(
     rows = walk("handheld", 12.0, seed=4)
     out = tmp_path / "poses.csv"
     with sensorserver(rows, gyro_offset_ns) as phone:
-        done = run_bridge(server, phone, out, f"bridge-{gyro_offset_ns}")
+        # The attachment is given: the bridge's interpolation is not bit-identical to
+        # np.interp's, and a classifier vote near a tie may flip on the last bit.
+        done = run_bridge(server, phone, out, f"bridge-{gyro_offset_ns}", "--attachment",
+                          "handheld")  # fmt: skip
     assert done.returncode == 0, done.stderr
     # 100 Hz: no advice about the sampling rate.
     assert "Sampling Rate" not in done.stderr, done.stderr
@@ -104,7 +109,8 @@ def test_bridge_streams_sensorserver_events_as_rest(
     assert lines[0] == "t,x,y,psi,attachment"
     got = np.array([[float(v) for v in line.split(",")[:4]] for line in lines[1:]])
     rest = server.post(
-        "/v1/trajectory", json={"samples": expected_rows(rows, gyro_offset_ns).tolist()}
+        "/v1/trajectory",
+        json={"samples": expected_rows(rows, gyro_offset_ns).tolist(), "attachment": "handheld"},
     )
     want = np.array([[p["t"], p["x"], p["y"], p["psi"]] for p in rest.json()["poses"]])
     assert len(got) == len(want) == (len(rows) - 1) // 10

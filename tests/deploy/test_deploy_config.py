@@ -39,7 +39,8 @@ HISTOGRAMS = {
 SERIES = {
     "ionet_sessions", "ionet_samples_total", "ionet_samples_dropped_total",
     "ionet_windows_total", "ionet_poses_total", "ionet_poses_dropped_total",
-    "ionet_errors_total", "ionet_attachment_switches_total",
+    "ionet_errors_total", "ionet_attachment_switches_total", "ionet_capacity_sessions",
+    "ionet_stream_throttled_seconds_total", "ionet_windows_abandoned_total",
 }  # fmt: skip
 METRIC_NAMES = HISTOGRAMS | SERIES
 
