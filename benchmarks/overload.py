@@ -3,9 +3,9 @@
     python -m benchmarks.overload                     # every scenario
     python -m benchmarks.overload --only flood,attack
 
-capacity  twice the server's capacity offered (400 devices against the default 200 on two
-          cores): the admitted keep p99 <= 100 ms and >= 9.5 poses/s; the rest are refused
-          (`overloaded`, 1013) within 1 s.
+capacity  twice the server's capacity offered (--offered N for another count): the admitted
+          keep p99 <= 100 ms and >= 9.5 poses/s; the rest are refused (`overloaded`,
+          1013) within 1 s.
 flood     one client at 10x real time beside 50 real-time ones: their p99 <= 50 ms.
 attack    the amplifying frame (1000 samples 0.24 s apart) and a 1 MiB frame beside 20
           real-time devices: their p99 <= 100 ms; the server's RSS returns within 50 MB.
@@ -47,10 +47,11 @@ def hostile_frames() -> dict[str, bytes]:
     return {"amplify": binary_frame(0, sparse), "mib": binary_frame(0, dense)}
 
 
-def scenario(name: str, capacity: int) -> dict:
+def scenario(name: str, capacity: int, offered: int | None) -> dict:
     """Devices (real-time), extra device specs, attacks and the bars of one scenario."""
     if name == "capacity":
-        return {"devices": 2 * capacity, "extra": [], "attacks": [], "p99_ms": 100.0}
+        n = offered or 2 * capacity
+        return {"devices": n, "extra": [], "attacks": [], "p99_ms": 100.0}
     if name == "flood":
         fast = {"id": "flood", "source": 0, "offset": 7, "phase": 0.05, "speed": 10.0,
                 "tag": "fast"}  # fmt: skip
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.overload", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
+    p.add_argument("--offered", type=int, help="devices of `capacity` (default 2 x capacity)")
     p.add_argument("--warmup", type=float, default=6.0, help="seconds before measuring (6)")
     p.add_argument("--measure", type=float, default=20.0, help="seconds measured (20)")
     p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
@@ -118,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         with sl.start_server(base, out) as server:
             capacity = int(sl.scrape(server.base)[("ionet_capacity_sessions", ())])
             for name in args.only.split(","):
-                bars = scenario(name, capacity)
+                bars = scenario(name, capacity, args.offered)
                 base.p99_ms = bars["p99_ms"]
                 sl.log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
                 step = sl.run_step(base, server, npz, len(sources), bars["devices"], work,
