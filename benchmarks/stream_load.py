@@ -288,7 +288,8 @@ def run_step(
     for g in range(procs):
         devs = [
             {"id": f"bench-{n}-{i}", "source": i % n_sources,
-             "offset": (i // n_sources) * 997 + 50 * i, "phase": (i / n) * 0.1,
+             # Golden-ratio phases: any first k devices (those admitted) are spread evenly.
+             "offset": (i // n_sources) * 997 + 50 * i, "phase": (i * 0.6180339887) % 1 * 0.1,
              "clock_s": 13.7 * i}
             for i in range(g, n, procs)
         ]  # fmt: skip
