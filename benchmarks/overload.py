@@ -90,7 +90,7 @@ def verdict(name: str, bars: dict, step: sl.Step, rss_after: float, capacity: in
     ok = step.p99_ms <= bars["p99_ms"] and step.rate_min >= 9.5 and step.closed == 0
     if name == "capacity":
         refused = sum(step.refused.values())
-        ok = ok and refused == step.devices - capacity and step.refused_after_max_s <= 1.0
+        ok = ok and refused == max(0, step.devices - capacity) and step.refused_after_max_s <= 1.0
     if name == "attack":
         ok = ok and rss_after - step.server_rss_before_mb <= 50.0
     return ok

@@ -341,19 +341,8 @@ def run_step(
     if ceiling is not None and mix and all(m in ceiling.model_wps for m in mix):
         ceil_n = ceiling.devices(mix, with_classifier=args.attachment == "auto")
     step = Step(
-        devices=n,
-        rate_min=main["rate_min"],
-        rate_median=main["rate_median"],
-        p50_ms=main["p50_ms"],
-        p95_ms=main["p95_ms"],
-        p99_ms=main["p99_ms"],
-        max_ms=main["max_ms"],
-        lost=main["lost"],
-        expected=main["expected"],
-        closed=main["closed"],
-        close_reasons=main["close_reasons"],
-        refused=main["refused"],
-        refused_after_max_s=main["refused_after_max_s"],
+        devices=n,  # offered; the figures are of the admitted ones
+        **{k: v for k, v in main.items() if k != "devices"},
         others=figures,
         attacks={k: v for r in results for k, v in r.get("attacks", {}).items()},
         server_rss_before_mb=rss_before,
