@@ -17,8 +17,7 @@ from ionet.api.state import StateStore, open_store
 from ionet.api.stream.fairness import WindowBucket
 from ionet.api.stream.session import Session
 from ionet.core.registry import ModelRegistry
-from ionet.core.resample import RATE_HZ
-from ionet.core.windows import STRIDE
+from ionet.core.windows import RATE_HZ, STRIDE
 
 log = logging.getLogger(__name__)
 
