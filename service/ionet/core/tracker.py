@@ -182,7 +182,7 @@ class Tracker:
             "detector": {**det, "classes": list(self.detector.classes)},
             "segment": self._segment,
             "count": self._count,
-            # Raw samples and their bias apart: a replica without the bias stage resumes too.
+            # Raw samples and their bias apart, so the bias can be left out (older states).
             "tail": pack(self._tail[:, :6]),
             "tail_bias": pack(self._tail[:, 6:]),
             "issued": self._issued,
