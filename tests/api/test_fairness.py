@@ -1,30 +1,29 @@
 """Fair shares and back-pressure on a real server: a fast sender is slowed, not dropped; a
-paused or slow connection is not mistaken for a dead one by the keep-alive."""
+busy connection is not mistaken for a dead one by the keep-alive, a silent one still is."""
 
 from __future__ import annotations
 
 import asyncio
 import json
 import time
-from collections import Counter
 from collections.abc import Iterator
 
 import pytest
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
-from conftest import Server, serve, tiny_receive_buffer, walk
+from conftest import Server, serve, walk
 from ionet_client import StreamClient, connect
 from ionet_client.wire import binary_frame
 
 BURST = 10
-# Pings every 0.5 s with a 0.5 s timeout: without a patient keep-alive, any connection whose
-# pong is a second late is closed (1011).
+# Pings every 0.5 s with a 1 s timeout: without a patient keep-alive, any connection whose
+# pong is 1.5 s late is closed (1011).
 ENV = {
     "IONET_STREAM_RATE": "10",  # 100 windows a second: short tests
     "IONET_STREAM_BURST_WINDOWS": str(BURST),
     "IONET_WS_PING_INTERVAL_S": "0.5",
-    "IONET_WS_PING_TIMEOUT_S": "0.5",
+    "IONET_WS_PING_TIMEOUT_S": "1",
     "IONET_WS_SEND_BUFFER_BYTES": "4096",
 }
 
@@ -70,13 +69,16 @@ def test_a_fast_sender_is_slowed_to_its_share_and_loses_nothing(server: Server) 
     assert server.metric("ionet_stream_throttled_seconds_total") - before > 3.0
 
 
-def test_a_slow_reader_that_still_sends_gets_dropped_notices(server: Server) -> None:
-    rows = walk("pocket", 50.0, seed=2)  # 500 strides, sent within its share, read late
+def test_a_peer_that_reads_nothing_while_it_sends_is_not_closed(server: Server) -> None:
+    """Its pongs are seconds late, behind the poses it has not read. (Its `dropped` notices,
+    once its buffers are full, are test_load's slow consumer: here the buffers are the
+    kernel's defaults, as tiny ones on loopback make the kernel drop segments and back off
+    for seconds, stalling the frames too.)"""
+    rows = walk("pocket", 40.0, seed=2)  # 400 strides, sent within its share
 
     async def go() -> list[dict]:
-        # Small receive buffers on both sides, so that the poses back up within seconds.
-        async with ws_connect(f"{server.ws}/v1/stream?device_id=slow-reader",
-                              sock=tiny_receive_buffer(server), max_queue=1) as ws:  # fmt: skip
+        url = f"{server.ws}/v1/stream?device_id=busy-reader"
+        async with ws_connect(url, max_queue=1) as ws:  # reads nothing until it has sent
             await ws.send(json.dumps({"type": "hello"}))
             for k, lo in enumerate(range(0, len(rows), 10)):
                 await ws.send(binary_frame(k, rows[lo : lo + 10]))
@@ -85,11 +87,9 @@ def test_a_slow_reader_that_still_sends_gets_dropped_notices(server: Server) -> 
             return [json.loads(m) async for m in ws]
 
     got = asyncio.run(go())
-    kinds = Counter(m["type"] for m in got)
     end = got[-1]
-    assert end["type"] == "end" and end["poses"] == 500  # not closed by the keep-alive
-    dropped = sum(m["poses"] for m in got if m["type"] == "dropped")
-    assert dropped == end["dropped_poses"] > 0 and kinds["pose"] + dropped == 500
+    assert end["type"] == "end" and end["poses"] == 400  # not closed by the keep-alive
+    assert sum(m["type"] == "pose" for m in got) + end["dropped_poses"] == 400
 
 
 def test_a_silent_peer_is_still_closed_by_the_keep_alive(server: Server) -> None:

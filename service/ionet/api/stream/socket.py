@@ -18,6 +18,8 @@ from __future__ import annotations
 import asyncio
 import socket
 
+from uvicorn._types import ASGISendEvent
+from uvicorn.protocols.utils import ClientDisconnected
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
 
@@ -37,6 +39,13 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
         def data_received(self, data: bytes) -> None:
             self.heard_at = self.loop.time()
             super().data_received(data)
+
+        async def send(self, message: ASGISendEvent) -> None:
+            if self.close_sent and self.transport.is_closing():
+                # Closed under the app (keep-alive, protocol error): a disconnect, which the
+                # app handles, not the RuntimeError uvicorn raises for an app's own mistake.
+                raise ClientDisconnected
+            await super().send(message)
 
         def keepalive_timeout(self) -> None:
             if self.read_paused or self.heard_at > self.ping_sent_at:
