@@ -18,13 +18,15 @@ from collections.abc import AsyncIterator
 from typing import Any
 
 from websockets.exceptions import ConnectionClosed, ConnectionClosedOK
+from websockets.frames import CloseCode
 
 from ionet_client.backoff import NO_RETRY, Backoff
 from ionet_client.errors import IonetError, ServiceUnavailable, StreamClosed
 from ionet_client.stream import Initial, StreamClient, connect
 from ionet_client.wire import Rows, rows_of
 
-RECONNECT_CODES = {None, 1006, 1011, 1012, 1013}
+RECONNECT_CODES = {None, CloseCode.ABNORMAL_CLOSURE, CloseCode.INTERNAL_ERROR,
+                   CloseCode.SERVICE_RESTART, CloseCode.TRY_AGAIN_LATER}  # fmt: skip
 # Reconnect attempts: 0.1 s doubling to 5 s at most, 12 in all (about 40 s).
 RESUME_BACKOFF = Backoff(initial=0.1, factor=2.0, maximum=5.0, attempts=12)
 

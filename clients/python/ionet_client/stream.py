@@ -18,6 +18,7 @@ from urllib.parse import urlencode, urlsplit, urlunsplit
 from websockets.asyncio.client import ClientConnection
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed, ConnectionClosedOK, InvalidHandshake
+from websockets.frames import CloseCode
 
 from ionet_client.backoff import NO_RETRY, Backoff
 from ionet_client.errors import ServiceUnavailable, StreamClosed, StreamRefused
@@ -28,7 +29,10 @@ STREAM_PATH = "/v1/stream"
 # Refusals that may pass: models still loading, or the session limit reached.
 RETRY_CODES = frozenset({"not_ready", "overloaded"})
 # Closes that a reconnect may cure: going away, abnormal, internal, restart, try again, gateway.
-RETRY_CLOSES = frozenset({1001, 1006, 1011, 1012, 1013, 1014})
+RETRY_CLOSES = frozenset({
+    CloseCode.GOING_AWAY, CloseCode.ABNORMAL_CLOSURE, CloseCode.INTERNAL_ERROR,
+    CloseCode.SERVICE_RESTART, CloseCode.TRY_AGAIN_LATER, CloseCode.BAD_GATEWAY,
+})  # fmt: skip
 Initial = tuple[float, float, float]
 
 
@@ -169,7 +173,7 @@ class StreamClient:
 
     async def _recover(self, broken: ClientConnection, err: ConnectionClosed) -> None:
         """Reopen the stream after `broken` closed abnormally, or raise `StreamClosed`."""
-        code = err.rcvd.code if err.rcvd else 1006
+        code = err.rcvd.code if err.rcvd else CloseCode.ABNORMAL_CLOSURE
         reason = err.rcvd.reason if err.rcvd else "no close frame"
         if self._ended or self._backoff.attempts == 0 or code not in RETRY_CLOSES:
             raise StreamClosed(code, reason) from err

@@ -19,6 +19,7 @@ from enum import StrEnum
 
 import jwt
 from starlette.requests import HTTPConnection
+from starlette.status import WS_1008_POLICY_VIOLATION
 from starlette.websockets import WebSocket
 
 from ionet.api.errors import ApiError, Code
@@ -132,7 +133,7 @@ async def authorized(ws: WebSocket, scope: Scope, device_id: str | None) -> bool
     except ApiError as err:
         ws.app.state.service.metrics.errors.labels(code=err.code).inc()
         await ws.send_json({"type": "error", "code": err.code, "message": err.message})
-        await ws.close(1008, err.message.encode()[:120].decode(errors="ignore"))
+        await ws.close(WS_1008_POLICY_VIOLATION, err.message.encode()[:120].decode(errors="ignore"))
         return False
 
 

@@ -9,6 +9,7 @@ import math
 
 from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
+from starlette.status import WS_1008_POLICY_VIOLATION
 
 from ionet.api.devices.log import pose_dict
 from ionet.api.errors import ApiError, Code
@@ -73,7 +74,7 @@ async def watch(ws: WebSocket) -> None:
     except ApiError as err:
         service.metrics.errors.labels(code=err.code).inc()
         await ws.send_text(json.dumps({"type": "error", "code": err.code, "message": err.message}))
-        await ws.close(1008, err.message[:120])
+        await ws.close(WS_1008_POLICY_VIOLATION, err.message[:120])
         return
     outbox = service.devices.watch(device, since)
     sender = asyncio.create_task(_send(ws, outbox))

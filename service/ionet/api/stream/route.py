@@ -9,6 +9,13 @@ import logging
 import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from starlette.status import (
+    WS_1003_UNSUPPORTED_DATA,
+    WS_1008_POLICY_VIOLATION,
+    WS_1009_MESSAGE_TOO_BIG,
+    WS_1012_SERVICE_RESTART,
+    WS_1013_TRY_AGAIN_LATER,
+)
 from starlette.types import Message
 
 from ionet.api.auth import Scope, authorized
@@ -34,7 +41,9 @@ router = APIRouter()
 # How long a closing connection may take to flush what is queued before it is cut.
 FLUSH_TIMEOUT_S = 10.0
 
-UNSUPPORTED, POLICY, TOO_BIG, RESTART, TRY_LATER = 1003, 1008, 1009, 1012, 1013
+UNSUPPORTED = WS_1003_UNSUPPORTED_DATA
+POLICY = WS_1008_POLICY_VIOLATION
+TOO_BIG = WS_1009_MESSAGE_TOO_BIG
 HELLO_FIRST = "a hello is only allowed as the first frame"
 
 
@@ -132,8 +141,9 @@ async def _close_when_idle(session: Session, idle_s: float) -> None:
     session.fail(ApiError(Code.IDLE_TIMEOUT, f"no samples for {idle_s:g} s"), POLICY)
 
 
-CLOSE_CODES = {Code.DRAINING: RESTART, Code.NOT_READY: TRY_LATER,
-               Code.TOO_MANY_SESSIONS: TRY_LATER, Code.OVERLOADED: TRY_LATER}  # fmt: skip
+CLOSE_CODES = {Code.DRAINING: WS_1012_SERVICE_RESTART, Code.NOT_READY: WS_1013_TRY_AGAIN_LATER,
+               Code.TOO_MANY_SESSIONS: WS_1013_TRY_AGAIN_LATER,
+               Code.OVERLOADED: WS_1013_TRY_AGAIN_LATER}  # fmt: skip
 
 
 @router.websocket("/v1/stream")

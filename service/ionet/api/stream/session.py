@@ -21,6 +21,11 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from starlette.status import (
+    WS_1008_POLICY_VIOLATION,
+    WS_1011_INTERNAL_ERROR,
+    WS_1012_SERVICE_RESTART,
+)
 
 from ionet.api.batching import Batcher
 from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
@@ -39,7 +44,6 @@ log = logging.getLogger(__name__)
 SETTLE_TIMEOUT_S = 10.0
 # Samples of a frame pushed through the tracker at a time (20 strides at 100 Hz).
 SLICE = 200
-RESTART, REPLACED_CLOSE = 1012, 1008
 STATE_VERSION = 1
 
 
@@ -240,7 +244,10 @@ class Session:
             self._broken = True
             self._forget_pending()
             self._room.set()
-            self.fail(ApiError(Code.INTERNAL, "inference failed; see the server log"), 1011)
+            self.fail(
+                ApiError(Code.INTERNAL, "inference failed; see the server log"),
+                WS_1011_INTERNAL_ERROR,
+            )
 
     async def finish(self) -> None:
         """The client's `end`: complete every window, send all poses, a summary, then close."""
@@ -291,7 +298,10 @@ class Session:
             self.saved_t = state["resume_t"]
         else:
             self.retired = True
-            self.fail(ApiError(Code.REPLACED, "a newer connection of this device"), REPLACED_CLOSE)
+            self.fail(
+                ApiError(Code.REPLACED, "a newer connection of this device"),
+                WS_1008_POLICY_VIOLATION,
+            )
 
     async def drain(self) -> None:
         """The server is stopping: finish the windows, checkpoint, send every pose, then close
@@ -302,7 +312,7 @@ class Session:
         final = {"type": "error", "code": Code.DRAINING, "resume_t": self.saved_t,
                  "message": "the server is restarting: reconnect and resume"}  # fmt: skip
         self.metrics.errors.labels(code=Code.DRAINING).inc()
-        self.outbox.close(Close(RESTART, "reconnect and resume", drain=True,
+        self.outbox.close(Close(WS_1012_SERVICE_RESTART, "reconnect and resume", drain=True,
                                 final=json.dumps(final)))  # fmt: skip
 
     def _forget_pending(self) -> None:
