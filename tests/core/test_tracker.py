@@ -53,6 +53,25 @@ def test_streaming_equals_batch(registry: ModelRegistry, walk: Recording) -> Non
     assert [p.attachment for p in streamed] == [p.attachment for p in batch]
 
 
+@pytest.mark.parametrize("start_s", [0.66, 1.37, 1000.25])
+def test_which_windows_are_classified_does_not_depend_on_chunking(
+    registry: ModelRegistry, start_s: float
+) -> None:
+    """The classifier scores every k-th window at a phase of the stream's clock: from its
+    first sample, not from the first chunk that completes a window (which moves with the
+    frames; a stream then switched attachment strides later than REST)."""
+    rec = synthesize("handheld", duration_s=13.0, seed=7)
+    t = start_s + rec.t
+    batch = Tracker(registry)
+    want = batch.complete(jobs := batch.push(t, rec.imu), run_jobs(registry, jobs))
+    streamed = Tracker(registry)
+    got = stream(streamed, t, rec.imu, [10] * (len(t) // 10) + [len(t) % 10])
+    assert streamed.state_dict()["phase"] == batch.state_dict()["phase"]
+    assert [(p.t, p.x, p.y, p.psi, p.attachment) for p in got] == [
+        (p.t, p.x, p.y, p.psi, p.attachment) for p in want
+    ]
+
+
 def test_a_pose_for_every_stride_from_the_start(registry: ModelRegistry, walk: Recording) -> None:
     result = track(registry, walk.t, walk.imu)
     poses, segments = result.poses, result.segments

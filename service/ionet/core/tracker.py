@@ -113,6 +113,10 @@ class Tracker:
             if chunk.segment != self._segment:
                 self._segment, self._count, self._tail = chunk.segment, 0, np.zeros((0, 9))
                 self.bias.restart()
+            if self._phase is None and len(chunk.t):
+                # From the stream's first grid sample, which no chunking moves (the first
+                # chunk with a window does move: that made streams differ from REST).
+                self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
             on = bool(self.registry.bias_attachments)
             bias = self.bias.push(chunk.x) if on else np.zeros((len(chunk.x), 3))
             hist = np.vstack([self._tail, np.hstack([chunk.x, bias])])
@@ -124,9 +128,8 @@ class Tracker:
                 wins = both[:, :, :6].astype(np.float32)
                 # By the window's index in the stream, so chunking does not change which; at a
                 # phase from the stream's own clock, so that streams do not all score at once.
-                if self._phase is None:
-                    self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
-                scored = (self._issued + self._phase + np.arange(len(ends))) % self.every == 0
+                phase = self._phase or 0  # set above, from this stream's first grid sample
+                scored = (self._issued + phase + np.arange(len(ends))) % self.every == 0
                 if self.detector.current is None:
                     scored[0] = True  # the first window is scored: a class from the start
                 proba = self._classify(wins[scored])
