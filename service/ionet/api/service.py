@@ -7,8 +7,6 @@ import contextlib
 import logging
 from typing import Any
 
-from starlette.status import WS_1008_POLICY_VIOLATION
-
 from ionet.api.batching import Batcher
 from ionet.api.devices import DevicePoses
 from ionet.api.drops import DROP_REASONS
@@ -119,10 +117,7 @@ class Service:
         self.devices.attach(session)
         self.metrics.sessions.inc()
         if previous is not None:
-            previous.fail(
-                ApiError(Code.REPLACED, "a newer connection of this device"),
-                WS_1008_POLICY_VIOLATION,
-            )
+            previous.replaced()
             await previous.checkpoint()
             previous.retired = True
         try:
@@ -136,10 +131,7 @@ class Service:
         session = self.sessions.get(device_id)
         if session is not None and session.id != session_id and not session.retired:
             session.retired = True
-            session.fail(
-                ApiError(Code.REPLACED, "a newer connection of this device"),
-                WS_1008_POLICY_VIOLATION,
-            )
+            session.replaced()
 
     async def load_state(self, device_id: str) -> dict[str, Any] | None:
         try:

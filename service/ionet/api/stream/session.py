@@ -151,6 +151,11 @@ class Session:
         reason = err.message.encode()[:120].decode(errors="ignore")
         self.outbox.close(Close(close_code, reason, final=final))
 
+    def replaced(self) -> None:
+        """A newer connection of this device took over: end this one (`replaced`, 1008)."""
+        err = ApiError(Code.REPLACED, "a newer connection of this device")
+        self.fail(err, WS_1008_POLICY_VIOLATION)
+
     def _check_seq(self, seq: int) -> None:
         expected, self.next_seq = self.next_seq, (seq + 1) % SEQ_MOD
         if expected is not None and seq != expected:
@@ -298,10 +303,7 @@ class Session:
             self.saved_t = state["resume_t"]
         else:
             self.retired = True
-            self.fail(
-                ApiError(Code.REPLACED, "a newer connection of this device"),
-                WS_1008_POLICY_VIOLATION,
-            )
+            self.replaced()
 
     async def drain(self) -> None:
         """The server is stopping: finish the windows, checkpoint, send every pose, then close
