@@ -86,7 +86,7 @@ def test_a_restart_drops_the_open_block_only() -> None:
     est.push(x[:250])
     bias = list(est.bias)
     est.restart()
-    assert est.pending.shape == (0, 6) and est.bias == bias
+    assert est.state_dict()["pending"]["shape"] == [0, 6] and est.bias == bias
 
 
 def test_non_finite_blocks_never_reach_the_estimate() -> None:

@@ -20,7 +20,7 @@ cut into any chunks gives bit-identical estimates to one batch.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import InitVar, asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -52,12 +52,21 @@ class GyroBias:
     params: GyroBiasParams = field(default_factory=GyroBiasParams)
     bias: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad/s, device frame
     weight: int = 0  # still blocks in the running mean (at most params.memory)
-    pending: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))  # the open block
+    pending: InitVar[np.ndarray | None] = None  # the open block's samples [n, 6]
     updates: int = 0  # still blocks taken
+
+    def __post_init__(self, pending: np.ndarray | None) -> None:
+        # The open block fills one contiguous buffer in place: no array per frame, and its
+        # statistics never see how it was chunked.
+        self._block = np.empty((self.params.block, 6))
+        self._fill = 0
+        if pending is not None and len(pending):
+            self._block[: len(pending)] = pending
+            self._fill = len(pending)
 
     def restart(self) -> None:
         """A gap: the open block is dropped, the estimate kept (it belongs to the device)."""
-        self.pending = np.zeros((0, 6))
+        self._fill = 0
 
     def still(self, block: np.ndarray) -> bool:
         p = self.params
@@ -75,14 +84,14 @@ class GyroBias:
         out = np.empty((len(x), 3))
         i, n = 0, self.params.block
         while i < len(x):
-            take = min(n - len(self.pending), len(x) - i)
+            take = min(n - self._fill, len(x) - i)
             out[i : i + take] = self.bias
-            # A fresh contiguous copy: the block's statistics never see how it was chunked.
-            self.pending = np.vstack([self.pending, x[i : i + take]])
+            self._block[self._fill : self._fill + take] = x[i : i + take]
+            self._fill += take
             i += take
-            if len(self.pending) == n:
-                self._close(self.pending)
-                self.pending = np.zeros((0, 6))
+            if self._fill == n:
+                self._close(self._block)
+                self._fill = 0
         return out
 
     def _close(self, block: np.ndarray) -> None:
@@ -98,7 +107,7 @@ class GyroBias:
             "params": asdict(self.params),
             "bias": list(self.bias),
             "weight": self.weight,
-            "pending": pack(self.pending),
+            "pending": pack(self._block[: self._fill]),
             "updates": self.updates,
         }
 

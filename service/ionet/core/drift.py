@@ -14,6 +14,7 @@ bit-identical headings to one batch; its state is a few floats and two short lis
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -52,7 +53,7 @@ class DriftEliminator:
             return None
         return sums[-1] / p.span
 
-    def step(self, dl: np.ndarray, dpsi: np.ndarray, active: np.ndarray) -> np.ndarray:
+    def step(self, dl: np.ndarray, dpsi: np.ndarray, active: Sequence[bool]) -> np.ndarray:
         """Corrected dpsi [K] for consecutive strides; inactive strides pass unchanged."""
         p = self.params
         grid, capture = math.radians(p.grid_deg), math.radians(p.capture_deg)

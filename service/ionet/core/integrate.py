@@ -6,6 +6,9 @@ psi_k = psi_{k-1} + dpsi_k ;  x_k = x_{k-1} + dl_k cos psi_k ;  y_k = y_{k-1} + 
 
 from __future__ import annotations
 
+import itertools
+import operator
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -23,10 +26,11 @@ class Trajectory:
         return len(self.t)
 
 
-def running_sum(start: float, steps: np.ndarray) -> np.ndarray:
+def running_sum(start: float, steps: Iterable[float]) -> list[float]:
     """start + steps[0], then + steps[1], ...: added left to right, so splitting `steps` into
-    chunks (a stream) gives bit-identical sums to one call (a batch)."""
-    return np.cumsum(np.concatenate([[start], steps]))[1:]
+    chunks (a stream) gives bit-identical sums to one call (a batch). In Python floats: a
+    stream adds one or two steps at a time, where numpy's per-call cost is the whole cost."""
+    return list(itertools.accumulate(steps, operator.add, initial=start))[1:]
 
 
 @dataclass
@@ -40,10 +44,10 @@ class Integrator:
     def step(self, dl: np.ndarray, dpsi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Apply consecutive displacements; returns xy [K,2] and psi [K] after each one."""
         dl = np.asarray(dl, dtype=np.float64).reshape(-1)
-        psi = running_sum(self.psi, np.asarray(dpsi, dtype=np.float64).reshape(-1))
-        xy = np.column_stack(
-            [running_sum(self.x, dl * np.cos(psi)), running_sum(self.y, dl * np.sin(psi))]
-        )
+        psi = np.array(running_sum(self.psi, np.asarray(dpsi, dtype=np.float64).tolist()))
+        xy = np.empty((len(dl), 2))
+        xy[:, 0] = running_sum(self.x, (dl * np.cos(psi)).tolist())
+        xy[:, 1] = running_sum(self.y, (dl * np.sin(psi)).tolist())
         if len(dl):
             self.x, self.y, self.psi = float(xy[-1, 0]), float(xy[-1, 1]), float(psi[-1])
         return xy, psi

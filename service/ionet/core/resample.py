@@ -32,6 +32,7 @@ device rate; and it is ill-defined on jittery, non-uniform input without a secon
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from dataclasses import dataclass, replace
@@ -51,7 +52,8 @@ CHANNELS = 6
 # Slowest sustained input always bridged: each sample earns 100 / 20 = 5 grid points of
 # credit. Phones deliver 50-200 Hz; 20 Hz leaves room for a device that batches or drops.
 MIN_RATE_HZ = 20.0
-# Runs of samples shorter than this are walked in Python: numpy's per-call cost is larger.
+# Runs of samples (and frames) shorter than this are walked in Python floats: numpy's per-call
+# cost is larger.
 _VECTOR_RUN = 32
 
 
@@ -124,14 +126,14 @@ class Resampler:
             if lo in new_segment:
                 self.segments += 1
                 self._t0, self._k_next = float(t[lo]), 0
-                ts, xs = t[lo:hi], x[lo:hi]
+                chunk = self._emit(None, t[lo:hi], x[lo:hi], ends[hi - 1])
             else:  # continues the open segment: its last sample brackets the first new points
-                ts = np.concatenate([[self._last_t], t[lo:hi]])
-                xs = np.vstack([self._last_x, x[lo:hi]])
-            chunk = self._emit(ts, xs, int(ends[hi - 1]))
+                assert self._last_t is not None  # a segment is open
+                last = (self._last_t, self._last_x)
+                chunk = self._emit(last, t[lo:hi], x[lo:hi], ends[hi - 1])
             if chunk is not None:
                 chunks.append(chunk)
-            self._last_t, self._last_x = float(ts[-1]), xs[-1].copy()
+            self._last_t, self._last_x = float(t[hi - 1]), x[hi - 1].copy()
         return chunks
 
     def _accept(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -166,7 +168,7 @@ class Resampler:
         self.accepted += len(t)
         return t, x
 
-    def _plan(self, t: np.ndarray) -> tuple[list[int], np.ndarray]:
+    def _plan(self, t: np.ndarray) -> tuple[list[int], list[int]]:
         """Where segments start among accepted times t (increasing, after `_last_t`), and the
         grid count of each sample's segment up to it; spends and earns the credit, counts
         sparse gaps.
@@ -177,39 +179,48 @@ class Resampler:
         are taken at once: credit_j = min(credit_{j-1} + per_sample, burst) - n_j composes to
         S_m + min(credit, min_j(burst - n_j - S_j)), S_j the running sum of per_sample - n_j.
         """
-        per, burst, rate = self.per_sample, self.burst, self.rate_hz
-        ends = np.empty(len(t), dtype=np.int64)
-        prev = np.concatenate([[np.nan if self._last_t is None else self._last_t], t[:-1]])
-        dt = t - prev
-        # May create more than `per` grid points (or opens a time gap, or has no predecessor).
-        special = ~(dt * rate <= per - 0.5) | (dt > self.max_gap_s)
+        per, burst, rate, max_gap = self.per_sample, self.burst, self.rate_hz, self.max_gap_s
+        n_all = len(t)
+        ends = [0] * n_all
+        first = np.nan if self._last_t is None else self._last_t
+        # A step may create more than `per` grid points (or opens a time gap, or has no
+        # predecessor). A frame's few steps are cheaper in Python floats than in numpy calls;
+        # both are the same IEEE arithmetic.
+        if n_all < _VECTOR_RUN:
+            tl = t.tolist()
+            dt = [a - b for a, b in zip(tl, [first, *tl[:-1]], strict=True)]
+            special = [not d * rate <= per - 0.5 or d > max_gap for d in dt]
+        else:
+            dt_arr = t - np.concatenate([[first], t[:-1]])
+            special_arr = ~(dt_arr * rate <= per - 0.5) | (dt_arr > max_gap)
+            tl, dt, special = t.tolist(), dt_arr.tolist(), special_arr.tolist()
         starts: list[int] = []
         t0, k, credit = self._t0, self._k_next, self._credit
-        i, n_all = 0, len(t)
+        i = 0
         while i < n_all:
             if not special[i]:  # a run of short steps, all bridged
                 j = i + 1
                 while j < n_all and not special[j] and j - i < _VECTOR_RUN:
                     j += 1
                 if j - i == _VECTOR_RUN:  # long: find its end and take it at once
-                    nxt = np.flatnonzero(special[j:])
+                    nxt = np.flatnonzero(special_arr[j:])
                     j = j + int(nxt[0]) if len(nxt) else n_all
                     counts = _grid_counts(t0, t[i:j], rate)
                     steps = np.diff(counts, prepend=k)
                     s = np.cumsum(per - steps)
                     credit = int(s[-1] + min(credit, int((burst - steps - s).min())))
-                    ends[i:j] = counts
+                    ends[i:j] = counts.tolist()
                     k = int(counts[-1])
                 else:
                     for q in range(i, j):
-                        kq = _grid_count(t0, float(t[q]), rate)
+                        kq = _grid_count(t0, tl[q], rate)
                         credit = min(credit + per, burst) - (kq - k)
                         ends[q] = k = kq
                 i = j
                 continue
-            ti = float(t[i])
+            ti = tl[i]
             credit = min(credit + per, burst)
-            gap = not dt[i] <= self.max_gap_s  # NaN (no predecessor) is a gap
+            gap = not dt[i] <= max_gap  # NaN (no predecessor) is a gap
             if not gap:
                 ki = _grid_count(t0, ti, rate)
                 if ki - k > credit:
@@ -227,21 +238,50 @@ class Resampler:
         self._credit = credit
         return starts, ends
 
-    def _emit(self, ts: np.ndarray, xs: np.ndarray, k_end: int) -> Chunk | None:
-        """Grid points `_k_next` .. k_end - 1 (those up to ts[-1]), interpolated within ts."""
-        if k_end <= self._k_next:
+    def _emit(
+        self, last: tuple[float, np.ndarray] | None, t: np.ndarray, x: np.ndarray, k_end: int
+    ) -> Chunk | None:
+        """Grid points `_k_next` .. k_end - 1 (those up to t[-1]), interpolated within the
+        samples t, x, after the segment's `last` sample where it continues one."""
+        k0 = self._k_next
+        if k_end <= k0:
             return None
-        k = np.arange(self._k_next, k_end, dtype=np.int64)
-        g = self._t0 + k.astype(np.float64) / self.rate_hz
         self._k_next = k_end
-        hi = np.searchsorted(ts, g, side="left")  # first sample at or after each grid point
+        if len(t) < _VECTOR_RUN and k_end - k0 < _VECTOR_RUN:
+            return self._emit_few(last, t, x, k0, k_end)
+        if last is not None:
+            t, x = np.concatenate([[last[0]], t]), np.vstack([last[1], x])
+        g = self._t0 + np.arange(k0, k_end, dtype=np.int64).astype(np.float64) / self.rate_hz
+        hi = np.searchsorted(t, g, side="left")  # first sample at or after each grid point
         lo = np.maximum(hi - 1, 0)
-        exact = ts[hi] == g
-        span = np.where(exact, 1.0, ts[hi] - ts[lo])
-        w = np.where(exact, 0.0, (g - ts[lo]) / span)[:, None]
-        out = xs[lo] + w * (xs[hi] - xs[lo])
-        out[exact] = xs[hi[exact]]
+        exact = t[hi] == g
+        span = np.where(exact, 1.0, t[hi] - t[lo])
+        w = np.where(exact, 0.0, (g - t[lo]) / span)[:, None]
+        out = x[lo] + w * (x[hi] - x[lo])
+        out[exact] = x[hi[exact]]
         return Chunk(segment=self.segment, t=g, x=out)
+
+    def _emit_few(
+        self, last: tuple[float, np.ndarray] | None, t: np.ndarray, x: np.ndarray, k0: int, k1: int
+    ) -> Chunk:
+        """`_emit` of a frame, in Python floats: the same operations in the same order as the
+        numpy path (so bit-identical to it), without the cost of a dozen numpy calls."""
+        tl, xl = t.tolist(), x.tolist()
+        if last is not None:
+            tl, xl = [last[0], *tl], [last[1].tolist(), *xl]
+        t0, rate = self._t0, self.rate_hz
+        g = [t0 + k / rate for k in range(k0, k1)]
+        rows: list[list[float]] = []
+        hi = 0
+        for gk in g:
+            hi = bisect.bisect_left(tl, gk, hi)  # first sample at or after the grid point
+            if tl[hi] == gk:
+                rows.append(xl[hi])
+                continue
+            lo = max(hi - 1, 0)
+            w = (gk - tl[lo]) / (tl[hi] - tl[lo])
+            rows.append([a + w * (b - a) for a, b in zip(xl[lo], xl[hi], strict=True)])
+        return Chunk(segment=self.segment, t=np.array(g), x=np.array(rows))
 
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state; `from_state` of it continues bit-identically."""
@@ -312,7 +352,7 @@ def grid_samples(
         return 0
     starts, ends = r._plan(t)
     last = [i - 1 for i in starts[1:]] + [len(t) - 1]  # each segment's last sample
-    return int(ends[last].sum())
+    return sum(ends[i] for i in last)
 
 
 def resample(

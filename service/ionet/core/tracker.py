@@ -29,6 +29,10 @@ from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
 from ionet.core.windows import RATE_HZ, STRIDE, WINDOW, windows_at
 
+# Grid samples of history held before it is moved back to its last window - 1: a few seconds,
+# so that the move is rare and a frame only writes its own rows.
+_HISTORY_ROWS = 4 * WINDOW
+
 
 @dataclass
 class Pose:
@@ -80,8 +84,10 @@ class Tracker:
         self.window, self.stride = WINDOW, STRIDE
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
-        # The segment's last window-1 grid samples, each with the bias estimate it was given.
-        self._tail = np.zeros((0, 9))
+        # The segment's recent grid samples (at least its last window - 1), each with the bias
+        # estimate it was given: rows :_held of _buf.
+        self._buf = np.empty((_HISTORY_ROWS, 9))
+        self._held = 0
         self._phase: int | None = None  # which windows the classifier scores (see push)
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
@@ -111,53 +117,81 @@ class Tracker:
         jobs: list[WindowJob] = []
         for chunk in self.resampler.push(t, x):
             if chunk.segment != self._segment:
-                self._segment, self._count, self._tail = chunk.segment, 0, np.zeros((0, 9))
+                self._segment, self._count, self._held = chunk.segment, 0, 0
                 self.bias.restart()
             if self._phase is None and len(chunk.t):
                 # From the stream's first grid sample, which no chunking moves (the first
                 # chunk with a window does move: that made streams differ from REST).
                 self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
+            m = len(chunk.x)
             on = bool(self.registry.bias_attachments)
-            bias = self.bias.push(chunk.x) if on else np.zeros((len(chunk.x), 3))
-            hist = np.vstack([self._tail, np.hstack([chunk.x, bias])])
-            base = self._count - len(self._tail)  # segment index of hist[0]
+            bias = self.bias.push(chunk.x) if on else np.zeros((m, 3))
+            hist = self._append(chunk.x, bias)
+            base = self._count + m - len(hist)  # segment index of hist[0]
             first = -(-max(self._count, self.stride) // self.stride) * self.stride
-            ends = np.arange(first, self._count + len(chunk.x), self.stride)
-            if len(ends):
-                both = windows_at(hist, ends - base, self.window)
-                wins = both[:, :, :6].astype(np.float32)
-                # By the window's index in the stream, so chunking does not change which; at a
-                # phase from the stream's own clock, so that streams do not all score at once.
-                phase = self._phase or 0  # set above, from this stream's first grid sample
-                scored = (self._issued + phase + np.arange(len(ends))) % self.every == 0
-                if self.detector.current is None:
-                    scored[0] = True  # the first window is scored: a class from the start
-                proba = self._classify(wins[scored])
-                rows = np.cumsum(scored) - 1
-                for j, end in enumerate(ends):
-                    if proba is None:
-                        name = self.detector.update(None)
-                    elif scored[j]:
-                        name = self.detector.update(proba[rows[j]])
-                    else:
-                        name = self.detector.hold()
-                    win = wins[j]
-                    if name in self.registry.bias_attachments:
-                        fixed = both[j, :, :6].copy()
-                        fixed[:, 3:6] -= both[j, :, 6:9]
-                        win = fixed.astype(np.float32)
-                    jobs.append(
-                        WindowJob(self._issued, float(chunk.t[end - self._count]), win, name)
-                    )
-                    self._issued += 1
-            self._count += len(chunk.x)
-            self._tail = hist[-(self.window - 1) :]
+            ends = range(first, self._count + m, self.stride)
+            if ends:
+                jobs += self._cut(hist, [e - base for e in ends], chunk.t[ends[0] - self._count :])
+            self._count += m
         return jobs
 
-    def _classify(self, windows: np.ndarray) -> np.ndarray | None:
-        if self.registry.classifier is None or self.detector.override is not None:
-            return None
-        return self.registry.classifier.predict_proba(windows)
+    def _append(self, x: np.ndarray, bias: np.ndarray) -> np.ndarray:
+        """Add grid samples and their bias to the segment's history; returns it [n, 9]. The
+        history is one buffer filled in place (a frame copies 10 rows, not 200), moved back
+        to its last window - 1 rows when full."""
+        m, keep = len(x), min(self._held, self.window - 1)
+        if self._held + m > len(self._buf):
+            grown = np.empty((max(len(self._buf), keep + m), 9))
+            grown[:keep] = self._buf[self._held - keep : self._held]
+            self._buf, self._held = grown, keep
+        self._buf[self._held : self._held + m, :6] = x
+        self._buf[self._held : self._held + m, 6:] = bias
+        self._held += m
+        return self._buf[: self._held]
+
+    def _tail(self) -> np.ndarray:
+        """The segment's last window - 1 grid samples (fewer at its start), with their bias."""
+        return self._buf[max(self._held - (self.window - 1), 0) : self._held]
+
+    def _cut(self, hist: np.ndarray, rel: list[int], t: np.ndarray) -> list[WindowJob]:
+        """Jobs for the windows ending at history rows `rel` (a stride apart); t[0] is the
+        grid time of the first one's last sample."""
+        w = self.window
+        if len(rel) == 1 and rel[0] >= w - 1:  # the streaming case: a view, no index arrays
+            both = hist[None, rel[0] - w + 1 : rel[0] + 1]
+        else:
+            both = windows_at(hist, np.array(rel), w)
+        wins = both[:, :, :6].astype(np.float32)
+        # By the window's index in the stream, so chunking does not change which; at a phase
+        # from the stream's own clock, so that streams do not all score at once.
+        phase = self._phase or 0  # set by push, from this stream's first grid sample
+        scored = [(self._issued + phase + j) % self.every == 0 for j in range(len(rel))]
+        if self.detector.current is None:
+            scored[0] = True  # the first window is scored: a class from the start
+        classifier = self.registry.classifier
+        detect = classifier is not None and self.detector.override is None
+        picked = [j for j, on in enumerate(scored) if on]
+        proba = None
+        if classifier is not None and detect and picked:
+            proba = classifier.predict_proba(wins[picked])
+        jobs: list[WindowJob] = []
+        row = 0
+        for j in range(len(rel)):
+            if not detect:
+                name = self.detector.update(None)
+            elif scored[j] and proba is not None:  # picked, so classified
+                name = self.detector.update(proba[row])
+                row += 1
+            else:
+                name = self.detector.hold()
+            win = wins[j]
+            if name in self.registry.bias_attachments:
+                fixed = both[j, :, :6].copy()
+                fixed[:, 3:6] -= both[j, :, 6:9]
+                win = fixed.astype(np.float32)
+            jobs.append(WindowJob(self._issued, float(t[j * self.stride]), win, name))
+            self._issued += 1
+        return jobs
 
     def complete(self, jobs: list[WindowJob], out: np.ndarray) -> list[Pose]:
         """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order."""
@@ -165,13 +199,14 @@ class Tracker:
         for k, job in enumerate(jobs):
             if job.index != self._completed + k:
                 raise ValueError(f"job {job.index} completed out of order")
-        active = np.array([j.attachment in self.registry.drift_attachments for j in jobs])
-        dpsi = self.drift.step(out[:, 0], out[:, 1], active) if active.any() else out[:, 1]
+        drift = self.registry.drift_attachments
+        active = [j.attachment in drift for j in jobs]
+        dpsi = self.drift.step(out[:, 0], out[:, 1], active) if any(active) else out[:, 1]
         xy, psi = self.integrator.step(out[:, 0], dpsi)
         self._completed += len(jobs)
         return [
-            Pose(job.t, float(p[0]), float(p[1]), float(h), job.attachment)
-            for job, p, h in zip(jobs, xy, psi, strict=True)
+            Pose(job.t, p[0], p[1], h, job.attachment)
+            for job, p, h in zip(jobs, xy.tolist(), psi.tolist(), strict=True)
         ]
 
     def state_dict(self) -> dict[str, Any]:
@@ -186,8 +221,8 @@ class Tracker:
             "segment": self._segment,
             "count": self._count,
             # Raw samples and their bias apart, so the bias can be left out (older states).
-            "tail": pack(self._tail[:, :6]),
-            "tail_bias": pack(self._tail[:, 6:]),
+            "tail": pack(self._tail()[:, :6]),
+            "tail_bias": pack(self._tail()[:, 6:]),
             "issued": self._issued,
             "completed": self._completed,
             "phase": self._phase,
@@ -207,7 +242,7 @@ class Tracker:
         if "bias" in state:  # absent from states saved before the bias stage
             tr.bias = GyroBias.from_state(state["bias"])
             bias = unpack(state["tail_bias"], 3)
-        tr._tail = np.hstack([tail, bias])
+        tr._append(tail, bias)
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
         return tr
