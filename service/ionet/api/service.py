@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import asyncio
 import contextlib
 import logging
@@ -63,6 +64,10 @@ class Service:
         self.metrics.declare(self.batcher.workers, DROP_REASONS, list(Code))
         self.models = [{"attachment": a, "model": m.name} for a, m in models.items()]
         self.registry = registry
+        # Everything loaded so far (frameworks, models) lives as long as the process: out of
+        # the collector's sight, a full collection scans only what streams allocate (it took
+        # 40-80 ms with them, a pause every stream felt).
+        gc.freeze()
         self.ready = True
         log.info("ready: %s", ", ".join(f"{a}={m.name}" for a, m in models.items()))
 
