@@ -25,7 +25,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
 from ionet.core.synthetic import synthesize
-from ionet_client import connect
+from ionet_client import StreamClient, connect
 
 ROOT = Path(__file__).resolve().parents[2]
 # Small limits so that every limit is cheap to hit; a 20 ms deadline makes batches across
@@ -185,6 +185,19 @@ class Streamed:
     errors: list[dict[str, Any]] = field(default_factory=list)
     dropped: list[dict[str, Any]] = field(default_factory=list)
     end: dict[str, Any] = field(default_factory=dict)
+
+
+async def collect(client: StreamClient) -> tuple[list[dict], list[dict], dict]:
+    """Poses, `dropped` notices and the `end` summary, read as fast as they come."""
+    poses, dropped, end = [], [], {}
+    async for msg in client:
+        if msg["type"] == "pose":
+            poses.append(msg)
+        elif msg["type"] == "dropped":
+            dropped.append(msg)
+        elif msg["type"] == "end":
+            end = dict(msg)
+    return poses, dropped, end
 
 
 async def stream(

@@ -12,8 +12,8 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
-from conftest import Server, serve, walk
-from ionet_client import StreamClient, connect
+from conftest import Server, collect, serve, walk
+from ionet_client import connect
 from ionet_client.wire import binary_frame
 
 BURST = 10
@@ -33,19 +33,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     with serve(tmp_path_factory.mktemp("fair") / "ionet.log", env=ENV) as srv:
         yield srv
     assert "Traceback" not in srv.log.read_text(), srv.log.read_text()
-
-
-async def collect(client: StreamClient) -> tuple[list[dict], list[dict], dict]:
-    """Poses, `dropped` notices and the `end` summary, read as fast as they come."""
-    poses, dropped, end = [], [], {}
-    async for msg in client:
-        if msg["type"] == "pose":
-            poses.append(msg)
-        elif msg["type"] == "dropped":
-            dropped.append(msg)
-        elif msg["type"] == "end":
-            end = dict(msg)
-    return poses, dropped, end
 
 
 def test_a_fast_sender_is_slowed_to_its_share_and_loses_nothing(server: Server) -> None:

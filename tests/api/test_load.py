@@ -11,7 +11,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from conftest import Server, Streamed, serve, stream, tiny_receive_buffer, walk
+from conftest import Server, Streamed, collect, serve, stream, tiny_receive_buffer, walk
 from ionet.core.registry import DEFAULT_MODELS_DIR
 from ionet_client import connect
 
@@ -139,6 +139,25 @@ def test_a_slow_consumer_loses_its_oldest_poses_only(server: Server) -> None:
     assert server.metric("ionet_poses_dropped_total") == dropped_before + lost
     # The oldest queued went: the last pose received is the newest one.
     assert poses[-1]["t"] == rows[10 * total, 0]
+
+
+def test_a_burst_of_frames_loses_no_pose_of_a_client_that_reads(server: Server) -> None:
+    # Five times the send queue (IONET_SEND_QUEUE 8 here) of frames at once, as a phone
+    # flushing what it buffered offline sends them, read as fast as they come: the windows
+    # finish back to back, and none of their poses may be pushed out before the sender ran.
+    rows = walk("handheld", 4.01, seed=6)
+
+    async def go() -> tuple[list[dict], list[dict], dict]:
+        client = await connect(server.ws, "burst", attachment="handheld", binary=True)
+        reader = asyncio.create_task(collect(client))
+        for lo in range(0, len(rows), 10):
+            await client.send(rows[lo : lo + 10])
+        await client.end()
+        return await asyncio.wait_for(reader, 60)
+
+    poses, dropped, end = asyncio.run(go())
+    assert not dropped and end["dropped_poses"] == 0
+    assert [p["t"] for p in poses] == list(rows[10 : len(rows) : 10, 0])
 
 
 def test_a_cut_connection_leaves_the_server_healthy(server: Server) -> None:

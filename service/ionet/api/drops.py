@@ -26,7 +26,8 @@ def count_drops(
         if n:
             metrics.samples_dropped.labels(reason=reason).inc(n)
             found.append((code, n, what))
-    metrics.attachment_switches.inc(after["attachment_switches"] - before["attachment_switches"])
+    if switches := after["attachment_switches"] - before["attachment_switches"]:
+        metrics.attachment_switches.inc(switches)
     # Not a drop (the samples are used, a new segment starts) and not sent as a message: the
     # counters of `end` and of a REST answer carry it.
     gaps = after["gaps_sparse"] - before["gaps_sparse"]

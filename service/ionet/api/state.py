@@ -62,8 +62,12 @@ class MemoryStore:
         if self._owner.get(device_id) != session:
             return False
         now = time.monotonic()
-        self._state = {k: v for k, v in self._state.items() if v[0] > now}  # expire old ones
+        # Oldest expiry first (one ttl for all, and a save moves its device to the end), so
+        # expiring is a look at the front, not a pass over every device at every save.
+        self._state.pop(device_id, None)
         self._state[device_id] = (now + self.ttl_s, json.dumps(state))
+        while self._state and (first := next(iter(self._state.items())))[1][0] <= now:
+            del self._state[first[0]]
         return True
 
     async def load(self, device_id: str) -> dict[str, Any] | None:

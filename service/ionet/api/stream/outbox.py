@@ -61,6 +61,11 @@ class Outbox:
     def closing(self) -> bool:
         return self._close is not None
 
+    @property
+    def half_full(self) -> bool:
+        """Half the pose bound is queued: time the sender had a turn (see Session._complete)."""
+        return 2 * len(self._poses) >= self.limit
+
     def put_control(self, message: dict[str, object]) -> None:
         if len(self._control) >= CONTROL_LIMIT:
             raise ApiError(Code.OVERLOADED, "client is not reading its messages")

@@ -18,6 +18,7 @@ import uuid
 import zlib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from math import isfinite
 from typing import Any
 
 import numpy as np
@@ -230,9 +231,12 @@ class Session:
             while True:
                 item = await self._pending.get()
                 try:
-                    out = await asyncio.gather(*item.futures)
+                    futures = item.futures  # mostly one: no gather task for it
+                    out = (
+                        [await futures[0]] if len(futures) == 1 else await asyncio.gather(*futures)
+                    )
                     poses = self.tracker.complete(item.jobs, np.stack(out))
-                    if not np.isfinite([(p.x, p.y, p.psi) for p in poses]).all():
+                    if not all(isfinite(p.x) and isfinite(p.y) and isfinite(p.psi) for p in poses):
                         raise FloatingPointError("a non-finite pose")  # never sent: not JSON
                 finally:
                     self._pending.task_done()
@@ -244,6 +248,10 @@ class Session:
                 self._inflight -= len(item.jobs)
                 if self._inflight < self.max_inflight:
                     self._room.set()
+                if self.outbox.half_full:
+                    # Finished windows complete here back to back without a pause; the sender
+                    # gets a turn before the bound pushes out poses a reading client would get.
+                    await asyncio.sleep(0)
         except Exception:
             log.exception("session %s (device %s): inference failed", self.id, self.device_id)
             self._broken = True
