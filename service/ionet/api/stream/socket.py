@@ -22,6 +22,9 @@ from uvicorn._types import ASGISendEvent
 from uvicorn.protocols.utils import ClientDisconnected
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
+# Messages up to this size may queue for the app without pausing reading (see below).
+SMALL = 16384
+
 
 def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
     """The protocol class for `uvicorn.run(ws=...)`, buffering at most ~`nbytes` per layer."""
@@ -39,6 +42,20 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
         def data_received(self, data: bytes) -> None:
             self.heard_at = self.loop.time()
             super().data_received(data)
+
+        def send_receive_event_to_app(self) -> None:
+            # uvicorn pauses reading after every message until the app takes it: two epoll
+            # calls a frame. A small message into an empty queue (the app keeps up) leaves
+            # reading on; any other still pauses it, so what a client the app is not reading
+            # (throttled, or its windows queued) can have buffered stays bounded.
+            if self.read_paused or not self.queue.empty() or sum(map(len, self.frames)) > SMALL:
+                super().send_receive_event_to_app()
+                return
+            self.read_paused = True  # what uvicorn checks before pausing
+            try:
+                super().send_receive_event_to_app()
+            finally:
+                self.read_paused = False
 
         async def send(self, message: ASGISendEvent) -> None:
             if self.close_sent and self.transport.is_closing():
