@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import asdict
 
 import numpy as np
 
@@ -80,6 +81,7 @@ def test_chunked_stream_is_bit_identical_and_state_round_trips() -> None:
         parts.append(d.step(dl[lo:hi], dpsi[lo:hi], active[lo:hi]))
         d = DriftEliminator.from_state(d.state_dict())  # as a resumed session would
         lo = hi
+        assert d.state_dict() == asdict(d)  # every field, however the dict is built
     stream = np.concatenate(parts)
     assert np.array_equal(stream, batch)
     assert d.corrections > 0

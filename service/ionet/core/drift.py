@@ -82,7 +82,15 @@ class DriftEliminator:
         return out
 
     def state_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # Built by hand: asdict deep-copies each of the float lists' items, at every checkpoint.
+        return {
+            "params": asdict(self.params),
+            "psi": self.psi,
+            "anchor": self.anchor,
+            "headings": list(self.headings),
+            "lengths": list(self.lengths),
+            "corrections": self.corrections,
+        }
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> DriftEliminator:
