@@ -22,8 +22,9 @@ from uvicorn._types import ASGISendEvent
 from uvicorn.protocols.utils import ClientDisconnected
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
-# Messages up to this size may queue for the app without pausing reading (see below).
+# Messages up to SMALL bytes, up to QUEUED of them, wait for the app without pausing reading.
 SMALL = 16384
+QUEUED = 4
 
 
 def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
@@ -45,10 +46,12 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
 
         def send_receive_event_to_app(self) -> None:
             # uvicorn pauses reading after every message until the app takes it: two epoll
-            # calls a frame. A small message into an empty queue (the app keeps up) leaves
-            # reading on; any other still pauses it, so what a client the app is not reading
-            # (throttled, or its windows queued) can have buffered stays bounded.
-            if self.read_paused or not self.queue.empty() or sum(map(len, self.frames)) > SMALL:
+            # calls a frame, and more of them the further the loop falls behind. Small
+            # messages queue up to QUEUED without a pause; any other pauses reading, so what a
+            # client the app is not reading (throttled, or its windows queued) can have
+            # buffered stays bounded.
+            small = sum(map(len, self.frames)) <= SMALL
+            if self.read_paused or self.queue.qsize() >= QUEUED - 1 or not small:
                 super().send_receive_event_to_app()
                 return
             self.read_paused = True  # what uvicorn checks before pausing
