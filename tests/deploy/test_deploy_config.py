@@ -21,6 +21,8 @@ import pytest
 import yaml
 from ionet_stack import DASHBOARD, DEPLOY, ROOT
 
+from ionet.api.settings import Settings
+
 K8S = DEPLOY / "k8s"
 COMPOSE = DEPLOY / "docker-compose.yml"
 PROM = DEPLOY / "prometheus.yml"
@@ -28,6 +30,7 @@ ALERTS = DEPLOY / "alerts.yml"
 GRAFANA = DEPLOY / "grafana"
 DOCKERFILE = ROOT / "Dockerfile"
 DOCKERIGNORE = ROOT / ".dockerignore"
+PER_CORE = Settings.model_fields["sessions_per_core"].default
 DATASOURCE_UID = "ionet-prometheus"
 HEALTH, READY, METRICS = "/healthz", "/readyz", "/metrics"
 
@@ -424,7 +427,9 @@ def test_sessions_survive_on_kubernetes() -> None:
     ref = env["IONET_AUTH_SECRET"]["valueFrom"]["secretKeyRef"]
     assert ref == {"name": "ionet-auth", "key": "IONET_AUTH_SECRET"}
     data = k8s()["ConfigMap"]["data"]
-    assert int(data["IONET_MAX_SESSIONS"]) <= 40  # what one pod serves (benchmarks.md)
+    # At most what the pod's CPUs serve: the measured capacity per core (benchmarks.md).
+    cpus = int(c["resources"]["limits"]["cpu"])
+    assert int(data["IONET_MAX_SESSIONS"]) <= cpus * PER_CORE
     redis = {d["kind"]: d for d in load_yaml(K8S / "redis" / "deployment.yaml")
              + load_yaml(K8S / "redis" / "service.yaml")}  # fmt: skip
     svc = redis["Service"]
