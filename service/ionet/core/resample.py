@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 
 from ionet.core.recording import Recording
+from ionet.core.windows import RATE_HZ  # the grid the windows are cut from
 
-RATE_HZ = 100.0
 # Bridging a gap by a straight line replaces real motion. Up to 0.25 s (a few lost packets, at
 # most about half a ~1.8 Hz step) the error stays small against a 2 s window; beyond it a new
 # segment, costing a window refill, is the better trade. It is 5x the 50 Hz sample period, so

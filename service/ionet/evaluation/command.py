@@ -10,6 +10,7 @@ from pathlib import Path
 from ionet.cli_errors import CommandError, read_recordings
 from ionet.core.baselines import method_names
 from ionet.core.ionet_method import ATTACHMENT_MODES
+from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import PRECISIONS, ModelError
 from ionet.core.split import SPLITS, select
@@ -17,7 +18,6 @@ from ionet.core.synthetic import synthesize
 from ionet.evaluation.report import aggregate_table, sequence_table, write_json
 from ionet.evaluation.runner import Run, prepare, run_all
 
-DEFAULT_DATA = Path("../shared/datasets")
 DEFAULT_METHODS = "ionet,pdr,sins,still"
 SYNTHETIC_S = 120.0
 

@@ -8,11 +8,10 @@ from pathlib import Path
 
 from ionet.cli_errors import CommandError
 from ionet.core.features import FRAMES, HEADINGS
+from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS
 from ionet.training.data import JOINT, LABEL_KINDS, SOURCES
 from ionet.training.model import NETWORKS
-
-DEFAULT_DATA = Path("../shared/datasets")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

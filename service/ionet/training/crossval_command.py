@@ -12,8 +12,7 @@ from pathlib import Path
 
 from ionet.cli_errors import CommandError
 from ionet.core.folds import load_folds
-
-DEFAULT_DATA = Path("../shared/datasets")
+from ionet.core.readers import DEFAULT_DATA
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

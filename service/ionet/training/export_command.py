@@ -25,6 +25,7 @@ from ionet.cli_errors import CommandError
 from ionet.core.bias import DETECTORS
 from ionet.core.features import FeatureSpec
 from ionet.core.integrate import integrate
+from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS
 from ionet.core.registry import (
     MANIFEST,
@@ -38,7 +39,6 @@ from ionet.training.data import JOINT, SOURCES, Track, all_windows, load_tracks
 from ionet.training.evaluate import evaluate, summarise
 
 log = logging.getLogger("ionet.export")
-DEFAULT_DATA = Path("../shared/datasets")
 INT8_ATE_TOLERANCE = 0.03  # int8 may be the default only within 3 % of fp32's val ATE
 LICENCES = {
     "oxiod": "OxIOD: research use; no licence is stated by the source repositories and none "

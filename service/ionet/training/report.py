@@ -30,7 +30,7 @@ import numpy as np
 from ionet.core.baselines import Method, method_names, register
 from ionet.core.integrate import Trajectory, integrate
 from ionet.core.ionet_method import trajectory_of
-from ionet.core.readers import find_recordings
+from ionet.core.readers import DEFAULT_DATA, find_recordings
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.split import select
@@ -244,7 +244,7 @@ def versus_pdr(records: list[Record], key: str, method: str) -> dict[str, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--data", type=Path, default=Path("../shared/datasets"))
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA)
     p.add_argument("--split", default="test")
     p.add_argument("--models", type=Path, default=None)
     p.add_argument("--out", type=Path, default=Path("runs/report"))

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from ionet.core.baselines.pdr import WEINBERG_FILE, fit_to_json, fit_weinberg
-from ionet.core.readers import find_recordings
+from ionet.core.readers import DEFAULT_DATA, find_recordings
 from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
 
@@ -19,7 +19,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m ionet.core.baselines.fit", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("--data", type=Path, default=Path("../shared/datasets"))
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name(WEINBERG_FILE))
     args = parser.parse_args(argv)
     if not args.data.exists():

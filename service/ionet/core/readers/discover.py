@@ -9,6 +9,9 @@ from ionet.core.readers import advio, oxiod, ridi
 from ionet.core.readers.user import read_user_file
 from ionet.core.recording import Recording
 
+# Where the commands look for datasets unless told (--data): the checkout sits beside shared/.
+DEFAULT_DATA = Path("../shared/datasets")
+
 
 def _oxiod_root(imu_path: Path) -> Path:
     # <root>/<attachment>/dataN/syn/imuK.csv, or <root>/multi users/userN/syn/imuK.csv
