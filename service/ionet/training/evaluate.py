@@ -9,10 +9,13 @@ import numpy as np
 
 from ionet.core.integrate import integrate
 from ionet.core.metrics import compare, score
+from ionet.core.registry import MAX_RUN_BATCH
 from ionet.training.data import Track, all_windows
 
 Predictor = Callable[[np.ndarray], np.ndarray]  # raw windows [B,200,6] -> [B,2] (dl, dpsi)
-CHUNK = 256  # bounds onnxruntime arena growth: each session keeps its largest batch
+# Windows per predict call: the registry's run batch (onnxruntime's arena keeps its largest
+# batch), which also bounds the numpy pre-processing a call holds at once.
+CHUNK = MAX_RUN_BATCH
 
 
 def predict_track(predict: Predictor, track: Track) -> np.ndarray:

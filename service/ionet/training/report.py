@@ -40,10 +40,9 @@ from ionet.evaluation.plots import write_plots
 from ionet.evaluation.report import aggregate
 from ionet.evaluation.runner import Record, prepare, run_all
 from ionet.training.data import SOURCES, Track, load_tracks
-from ionet.training.evaluate import evaluate
+from ionet.training.evaluate import CHUNK, evaluate
 
 BASELINES = ["pdr", "sins", "still"]
-CHUNK = 256  # bounds onnxruntime arena growth: each session keeps its largest batch
 
 
 def model_method(registry: ModelRegistry, pick: Callable[[Recording], str | None]) -> Method:
