@@ -38,7 +38,9 @@ def shipped_models_dir() -> Path:
         return path.parent
 
 
-DEFAULT_MODELS_DIR = Path(os.environ.get("IONET_MODELS") or shipped_models_dir())
+# The shipped models. `ModelRegistry.load` takes $IONET_MODELS first, read when it is called
+# (not at import, so a process that sets it later, as tests do, gets what it set).
+DEFAULT_MODELS_DIR = shipped_models_dir()
 # Largest batch handed to onnxruntime in one run. A session's memory arena grows to its largest
 # batch and never shrinks (a 1024-window LSTM batch takes ~160 MB per buffer), so a REST call
 # with a whole recording would pin that much per model; bigger batches are run in slices.
