@@ -8,10 +8,10 @@ metadata:
 data:
   IONET_HOST: "0.0.0.0"
   IONET_PORT: "8000"
-  # A 2-CPU pod held the latency target for 100 streams on the project's machine
-  # (docs/benchmarks.md); 90 leaves room for slower nodes. More are refused (overloaded,
-  # 1013) and reconnect to another pod.
-  IONET_MAX_SESSIONS: "90"
+  # A 2-CPU pod held the latency target for 80 streams on the project's machine, 100 while
+  # it ran fast (docs/benchmarks.md). More are refused (overloaded, 1013) and reconnect to
+  # another pod.
+  IONET_MAX_SESSIONS: "80"
   # Checkpoints shared by every pod: a stream resumes on whichever pod it reconnects to.
   IONET_STATE_URL: redis://ionet-redis:6379/0
   IONET_CHECKPOINT_STRIDES: "10"

@@ -38,7 +38,7 @@ class Settings(BaseSettings):
     # Unset: `sessions_per_core` for each CPU this process may run on.
     max_sessions: int | None = Field(default=None, ge=1)
     # Streams one core sustains at p99 <= 50 ms (measured: docs/benchmarks.md).
-    sessions_per_core: int = Field(default=50, ge=1)
+    sessions_per_core: int = Field(default=40, ge=1)
     # What a refused stream is told to wait before it tries again [s].
     retry_after_s: float = Field(default=5.0, gt=0.0)
     # Fairness: windows a stream may have inferred, as a multiple of real time (10 a second);
