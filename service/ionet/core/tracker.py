@@ -161,34 +161,35 @@ class Tracker:
             both = hist[None, rel[0] - w + 1 : rel[0] + 1]
         else:
             both = windows_at(hist, np.array(rel), w)
-        wins = both[:, :, :6].astype(np.float32)
+        raw = both[:, :, :6]
         # By the window's index in the stream, so chunking does not change which; at a phase
         # from the stream's own clock, so that streams do not all score at once.
         phase = self._phase or 0  # set by push, from this stream's first grid sample
         scored = [(self._issued + phase + j) % self.every == 0 for j in range(len(rel))]
         if self.detector.current is None:
             scored[0] = True  # the first window is scored: a class from the start
-        classifier = self.registry.classifier
-        detect = classifier is not None and self.detector.override is None
+        # No classifier runs where none ships or the client named the attachment.
+        classifier = self.registry.classifier if self.detector.override is None else None
         picked = [j for j, on in enumerate(scored) if on]
         proba = None
-        if classifier is not None and detect and picked:
-            proba = classifier.predict_proba(wins[picked])
+        if classifier is not None and picked:
+            proba = classifier.predict_proba(raw[picked].astype(np.float32))
         jobs: list[WindowJob] = []
         row = 0
         for j in range(len(rel)):
-            if not detect:
+            if classifier is None:
                 name = self.detector.update(None)
             elif scored[j] and proba is not None:  # picked, so classified
                 name = self.detector.update(proba[row])
                 row += 1
             else:
                 name = self.detector.hold()
-            win = wins[j]
             if name in self.registry.bias_attachments:
-                fixed = both[j, :, :6].copy()
+                fixed = raw[j].copy()
                 fixed[:, 3:6] -= both[j, :, 6:9]
                 win = fixed.astype(np.float32)
+            else:
+                win = raw[j].astype(np.float32)
             jobs.append(WindowJob(self._issued, float(t[j * self.stride]), win, name))
             self._issued += 1
         return jobs
@@ -212,6 +213,7 @@ class Tracker:
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state (the registry is not part of it)."""
         det = self.detector.state_dict()
+        tail = self._tail()
         return {
             "resampler": self.resampler.state_dict(),
             "integrator": self.integrator.state_dict(),
@@ -221,8 +223,8 @@ class Tracker:
             "segment": self._segment,
             "count": self._count,
             # Raw samples and their bias apart, so the bias can be left out (older states).
-            "tail": pack(self._tail()[:, :6]),
-            "tail_bias": pack(self._tail()[:, 6:]),
+            "tail": pack(tail[:, :6]),
+            "tail_bias": pack(tail[:, 6:]),
             "issued": self._issued,
             "completed": self._completed,
             "phase": self._phase,
