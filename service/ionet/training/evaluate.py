@@ -18,10 +18,14 @@ Predictor = Callable[[np.ndarray], np.ndarray]  # raw windows [B,200,6] -> [B,2]
 CHUNK = MAX_RUN_BATCH
 
 
+def predict_chunked(predict: Predictor, windows: np.ndarray) -> np.ndarray:
+    """[K,2] (dl, dpsi) of windows [K,200,6], CHUNK at a time to bound memory."""
+    return np.concatenate([predict(windows[i : i + CHUNK]) for i in range(0, len(windows), CHUNK)])
+
+
 def predict_track(predict: Predictor, track: Track) -> np.ndarray:
-    """[K,2] (dl, dpsi) for every stride of a track, in chunks to bound memory."""
-    w = all_windows(track)
-    return np.concatenate([predict(w[i : i + CHUNK]) for i in range(0, len(w), CHUNK)])
+    """[K,2] (dl, dpsi) for every stride of a track."""
+    return predict_chunked(predict, all_windows(track))
 
 
 def track_scores(track: Track, out: np.ndarray) -> dict[str, Any]:

@@ -34,7 +34,7 @@ from ionet.core.registry import (
     open_session,
 )
 from ionet.training.data import JOINT, SOURCES, Track, all_windows, load_tracks
-from ionet.training.evaluate import CHUNK, evaluate, summarise
+from ionet.training.evaluate import evaluate, predict_chunked, summarise
 from ionet.training.manifest_rules import (
     INT8_ATE_TOLERANCE,
     LICENCES,
@@ -204,7 +204,7 @@ def stream_vs_batch(model: OdometryModel, track: Track) -> float:
     """Max position difference [m] over a sequence: windows one by one vs in one batch."""
     w = all_windows(track)
     alone = np.concatenate([model.predict(w[i : i + 1]) for i in range(len(w))])
-    batch = np.concatenate([model.predict(w[i : i + CHUNK]) for i in range(0, len(w), CHUNK)])
+    batch = predict_chunked(model.predict, w)
     t = track.stride_times
     a = integrate(t, alone[:, 0], alone[:, 1]).xy
     b = integrate(t, batch[:, 0], batch[:, 1]).xy

@@ -40,7 +40,7 @@ from ionet.evaluation.plots import write_plots
 from ionet.evaluation.report import aggregate
 from ionet.evaluation.runner import Record, prepare, run_all
 from ionet.training.data import SOURCES, Track, load_tracks
-from ionet.training.evaluate import CHUNK, evaluate
+from ionet.training.evaluate import evaluate, predict_chunked
 
 BASELINES = ["pdr", "sins", "still"]
 
@@ -53,7 +53,7 @@ def model_method(registry: ModelRegistry, pick: Callable[[Recording], str | None
         model = registry.model(name) if name else registry.odometry(rec.attachment or "")
         ends = stride_ends(len(rec.t))
         w = windows_at(rec.imu.astype(np.float32), ends)
-        out = np.concatenate([model.predict(w[i : i + CHUNK]) for i in range(0, len(w), CHUNK)])
+        out = predict_chunked(model.predict, w)
         return integrate(rec.t[ends], out[:, 0], out[:, 1])
 
     return method
