@@ -14,7 +14,7 @@ from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import Pose, Tracker, run_jobs, segments_of, track
+from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track
 
 
 @pytest.fixture(scope="module")
@@ -132,6 +132,29 @@ def test_drops_are_counted(registry: ModelRegistry, walk: Recording) -> None:
     assert c["samples"] == 297
 
 
+def test_take_drops_gives_each_drop_once(registry: ModelRegistry, walk: Recording) -> None:
+    t, x = walk.t[:300].copy(), walk.imu[:300].copy()
+    t[100] = t[99]  # duplicate, in the first half
+    x[250, 2] = np.nan  # in the second
+    tracker = Tracker(registry)
+    stream(tracker, t[:150], x[:150], [150])
+    assert tracker.take_drops() == Drops(duplicate=1)
+    assert tracker.take_drops() == Drops()
+    stream(tracker, t[150:], x[150:], [150])
+    resumed = Tracker.from_state(json.loads(json.dumps(tracker.state_dict())), registry)
+    assert tracker.take_drops() == Drops(nonfinite=1)
+    assert resumed.take_drops() == Drops()  # a resumed stream does not report old drops again
+    assert Drops.of(tracker.counters) == Drops(duplicate=1, nonfinite=1)
+
+
+def test_each_job_names_the_registry_model_of_its_attachment(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    for attachment in (*registry.attachments, "auto"):
+        jobs = Tracker(registry, attachment).push(walk.t[:400], walk.imu[:400])
+        assert jobs and all(j.model == registry.odometry(j.attachment).name for j in jobs)
+
+
 def test_completing_out_of_order_is_refused(registry: ModelRegistry, walk: Recording) -> None:
     tracker = Tracker(registry)
     jobs = tracker.push(walk.t[:300], walk.imu[:300])
@@ -197,3 +220,20 @@ def test_gyro_bias_state_resumes_and_old_states_still_load(
         resumed = Tracker.from_state(state, r)
         part2 = stream(resumed, w.t[half:], w.imu[half:], [len(w.t) - half])
         assert [(p.t, p.x, p.y) for p in part1 + part2] == [(p.t, p.x, p.y) for p in whole]
+
+
+def test_window_and_stride_come_from_the_served_models() -> None:
+    registry = ModelRegistry.load()
+    assert (Tracker(registry).window, Tracker(registry).stride) == (
+        registry.odometry("handheld").window,
+        registry.odometry("handheld").stride,
+    )
+    other = next(m for m in registry.models.values() if m not in registry.served())
+    registry.defaults["pocket"] = other.name
+    other.stride *= 2
+    with pytest.raises(ValueError, match="differ in"):
+        Tracker(registry)
+    other.stride //= 2
+    other.offset = 10
+    with pytest.raises(ValueError, match="other than the last stride"):
+        Tracker(registry)

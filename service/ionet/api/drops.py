@@ -4,33 +4,31 @@ from __future__ import annotations
 
 from ionet.api.errors import Code
 from ionet.api.metrics import Metrics
+from ionet.core.tracker import Drops
 
-# Tracker counter -> (metric reason, error code, what was wrong with the sample).
+# Drops field -> (metric reason, error code, what was wrong with the sample).
 DROPS = {
-    "dropped_duplicate": ("duplicate", Code.DUPLICATE_TIME, "a time equal to the previous one"),
-    "dropped_out_of_order": ("out_of_order", Code.TIME_BACKWARDS, "a time before the previous one"),
-    "dropped_nonfinite": ("non_finite", Code.NON_FINITE, "a NaN or infinite value"),
+    "duplicate": ("duplicate", Code.DUPLICATE_TIME, "a time equal to the previous one"),
+    "out_of_order": ("out_of_order", Code.TIME_BACKWARDS, "a time before the previous one"),
+    "nonfinite": ("non_finite", Code.NON_FINITE, "a NaN or infinite value"),
 }
 MALFORMED = "malformed"  # rows inside frames rejected as a whole
 OUT_OF_RANGE = "out_of_range"  # finite values beyond any phone's (protocol.T_MAX etc.)
 DROP_REASONS = (*(reason for reason, _, _ in DROPS.values()), MALFORMED, OUT_OF_RANGE)
 
 
-def count_drops(
-    metrics: Metrics, before: dict[str, int], after: dict[str, int]
-) -> list[tuple[Code, int, str]]:
-    """Count into metrics the drops between two Tracker counter snapshots; what to report."""
+def count_drops(metrics: Metrics, drops: Drops) -> list[tuple[Code, int, str]]:
+    """Count `drops` into metrics; what to report to the client."""
     found = []
-    for key, (reason, code, what) in DROPS.items():
-        n = after[key] - before[key]
+    for field, (reason, code, what) in DROPS.items():
+        n = getattr(drops, field)
         if n:
             metrics.samples_dropped.labels(reason=reason).inc(n)
             found.append((code, n, what))
-    if switches := after["attachment_switches"] - before["attachment_switches"]:
-        metrics.attachment_switches.inc(switches)
+    if drops.switches:
+        metrics.attachment_switches.inc(drops.switches)
     # Not a drop (the samples are used, a new segment starts) and not sent as a message: the
     # counters of `end` and of a REST answer carry it.
-    gaps = after["gaps_sparse"] - before["gaps_sparse"]
-    if gaps:
-        metrics.errors.labels(code=Code.SPARSE_GAP).inc(gaps)
+    if drops.gaps_sparse:
+        metrics.errors.labels(code=Code.SPARSE_GAP).inc(drops.gaps_sparse)
     return found

@@ -15,7 +15,8 @@ point, the pose carries on from where it was, and no motion is invented across t
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import astuple, dataclass
 from typing import Any
 
 import numpy as np
@@ -47,12 +48,36 @@ class Pose:
 
 @dataclass
 class WindowJob:
-    """One stride's window, ready for the model named by `attachment`."""
+    """One stride's window, ready for the model named `model` (the registry's choice for
+    `attachment`, the detector's, which its pose carries)."""
 
     index: int
     t: float
     window: np.ndarray
     attachment: str
+    model: str
+
+
+@dataclass(frozen=True)
+class Drops:
+    """Samples dropped, and the gaps and attachment switches, over a span of a stream."""
+
+    duplicate: int = 0
+    out_of_order: int = 0
+    nonfinite: int = 0
+    gaps_sparse: int = 0
+    switches: int = 0
+
+    @classmethod
+    def of(cls, counters: Mapping[str, int]) -> Drops:
+        """The totals in a `Tracker.counters` mapping (also a REST answer's)."""
+        return cls(
+            counters["dropped_duplicate"],
+            counters["dropped_out_of_order"],
+            counters["dropped_nonfinite"],
+            counters["gaps_sparse"],
+            counters["attachment_switches"],
+        )
 
 
 class Tracker:
@@ -65,10 +90,17 @@ class Tracker:
         initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         self.registry = registry
-        for name in registry.attachments:
-            if registry.odometry(name).offset != 0:
+        served = registry.served()
+        for model in served:
+            if model.offset != 0:
                 # Poses carry the time of the window's last sample: that needs last-stride labels.
-                raise ValueError(f"model for {name} labels an interval other than the last stride")
+                raise ValueError(f"{model.name} labels an interval other than the last stride")
+        # One window and stride for the stream, from the models' specs: a switch of model
+        # must not move which samples a window ends on.
+        shapes = {(m.window, m.stride) for m in served} or {(WINDOW, STRIDE)}
+        if len(shapes) > 1:
+            raise ValueError(f"served models differ in (window, stride): {sorted(shapes)}")
+        ((self.window, self.stride),) = shapes
         classifier = registry.classifier
         # Only every k-th window is scored; a switch still needs `switch_windows` strides.
         self.every = classifier.every_strides if classifier else 1
@@ -81,7 +113,6 @@ class Tracker:
         self.integrator = Integrator(*initial)
         self.drift = DriftEliminator(registry.drift_params)
         self.bias = GyroBias(registry.bias_params)
-        self.window, self.stride = WINDOW, STRIDE
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
         # The segment's recent grid samples (at least its last window - 1), each with the bias
@@ -91,6 +122,8 @@ class Tracker:
         self._phase: int | None = None  # which windows the classifier scores (see push)
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
+        self._models: dict[str, str] = {}  # attachment -> model name, asked once each
+        self._taken = Drops()  # the totals as of the last take_drops
 
     def set_attachment(self, value: str) -> None:
         """ "auto" returns to detection; any attachment overrides it from the next window."""
@@ -111,6 +144,18 @@ class Tracker:
             "heading_corrections": self.drift.corrections,
             "bias_updates": self.bias.updates,
         }
+
+    def take_drops(self) -> Drops:
+        """What was dropped (and the gaps and switches) since the previous call."""
+        now = Drops.of(self.counters)
+        taken, self._taken = self._taken, now
+        return Drops(*(a - b for a, b in zip(astuple(now), astuple(taken), strict=True)))
+
+    def _model_for(self, attachment: str) -> str:
+        name = self._models.get(attachment)
+        if name is None:
+            name = self._models[attachment] = self.registry.odometry(attachment).name
+        return name
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
         """Take raw samples t [N], x [N, 6]; return the windows whose strides they complete."""
@@ -190,7 +235,8 @@ class Tracker:
                 win = fixed.astype(np.float32)
             else:
                 win = raw[j].astype(np.float32)
-            jobs.append(WindowJob(self._issued, float(t[j * self.stride]), win, name))
+            t_end = float(t[j * self.stride])
+            jobs.append(WindowJob(self._issued, t_end, win, name, self._model_for(name)))
             self._issued += 1
         return jobs
 
@@ -247,18 +293,19 @@ class Tracker:
         tr._append(tail, bias)
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
+        tr._taken = Drops.of(tr.counters)
         return tr
 
 
 def run_jobs(registry: ModelRegistry, jobs: list[WindowJob]) -> np.ndarray:
-    """[K, 2] outputs for `jobs`, one model call per attachment (the batch path)."""
+    """[K, 2] outputs for `jobs`, one call per model (the batch path)."""
     out = np.zeros((len(jobs), 2))
     groups: dict[str, list[int]] = defaultdict(list)
     for k, job in enumerate(jobs):
-        groups[job.attachment].append(k)
+        groups[job.model].append(k)
     for name, idx in groups.items():
         batch = np.stack([jobs[k].window for k in idx])
-        out[idx] = registry.odometry(name).predict(batch)
+        out[idx] = registry.model(name).predict(batch)
     return out
 
 
@@ -291,9 +338,9 @@ def track(
     attachment: str = "auto",
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> TrackResult:
-    """A whole recording through one `Tracker`, one model call per attachment."""
+    """A whole recording through one `Tracker`, one call per model."""
     tracker = Tracker(registry, attachment, initial)
     jobs = tracker.push(t, x)
     poses = tracker.complete(jobs, run_jobs(registry, jobs))
-    windows = Counter(registry.odometry(j.attachment).name for j in jobs)
+    windows = Counter(j.model for j in jobs)
     return TrackResult(poses, segments_of(poses), tracker.counters, windows)

@@ -15,6 +15,7 @@ from ionet.api.rest.pool import RestPool
 from ionet.api.rest.schemas import ErrorBody, TrajectoryRequest, TrajectoryResponse, inline_refs
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
+from ionet.core.tracker import Drops
 
 router = APIRouter()
 
@@ -127,7 +128,7 @@ async def trajectory(request: Request) -> Response:
     m = service.metrics
     c = answer.counters
     m.samples.inc(c["samples"] + sum(v for k, v in c.items() if k.startswith("dropped_")))
-    count_drops(m, dict.fromkeys(c, 0), c)
+    count_drops(m, Drops.of(c))
     for name, n in answer.windows.items():
         m.windows.labels(model=name).inc(n)
     m.poses.inc(answer.poses)

@@ -193,7 +193,6 @@ class Session:
             what = f"{n} sample(s) of seq {imu.seq} dropped: beyond {range_text()}"
             self.report(ApiError(Code.OUT_OF_RANGE, what))
             t, x = t[~bad], x[~bad]
-        before = self.tracker.counters
         # The tracker is chunk-invariant, so slicing changes no pose; it bounds the time the
         # event loop spends on one frame, however large, between other devices' frames.
         for lo in range(0, len(t), SLICE):
@@ -202,10 +201,10 @@ class Session:
                 await self._submit(jobs)
             if self.outbox.closing or self.draining:
                 break  # the rest is resent after `resume_t` or never wanted
-        after = self.tracker.counters
-        for code, n, what in count_drops(self.metrics, before, after):
+        drops = self.tracker.take_drops()
+        for code, n, what in count_drops(self.metrics, drops):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
-        if gaps := after["gaps_sparse"] - before["gaps_sparse"]:  # counted by count_drops
+        if gaps := drops.gaps_sparse:  # counted by count_drops
             self.outbox.put_control({"type": "error", "code": Code.SPARSE_GAP, "message":
                 f"{gaps} step(s) of seq {imu.seq} too long for the samples sent (under "
                 f"{MIN_RATE_HZ:g} Hz): not bridged, a new segment starts at each"})  # fmt: skip
@@ -216,8 +215,7 @@ class Session:
             self.metrics.throttled.inc(wait)
             await asyncio.sleep(wait)
         stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
-        odometry = self.registry.odometry
-        futures = [self.batcher.submit(odometry(j.attachment).name, j.window) for j in jobs]
+        futures = [self.batcher.submit(j.model, j.window) for j in jobs]
         self._pending.put_nowait(_Pending(jobs, futures, stamp))
         self._inflight += len(jobs)
         if self._inflight >= self.max_inflight:
