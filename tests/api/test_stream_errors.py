@@ -6,14 +6,16 @@ from __future__ import annotations
 import asyncio
 import json
 from collections.abc import Callable
+from pathlib import Path
 from urllib.parse import urlencode
 
 import numpy as np
 import pytest
+from websockets.asyncio.client import ClientConnection
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
-from conftest import SERVER_ENV, Server, closing, tiny_receive_buffer, walk
+from conftest import SERVER_ENV, Server, closing, serve, tiny_receive_buffer, walk
 from ionet.api.stream.outbox import CONTROL_LIMIT
 from ionet_client import StreamClosed, connect
 from ionet_client.wire import binary_frame, json_frame
@@ -153,22 +155,48 @@ def test_a_newer_connection_replaces_an_older_one(server: Server) -> None:
     assert pose["type"] == "pose"
 
 
-def test_a_client_that_never_reads_is_closed_1008(server: Server) -> None:
+def deaf(server: Server, device_id: str) -> ws_connect:
+    """A stream whose client reads (almost) nothing: a few KiB buffered, one message queued."""
+    url = f"{server.ws}/v1/stream?device_id={device_id}"
+    return ws_connect(url, sock=tiny_receive_buffer(server), max_queue=1)
+
+
+async def flood(ws: ClientConnection) -> tuple[list[dict], int | None]:
+    """Send more bad frames than the server queues errors for, then read until the close."""
+    for _ in range(CONTROL_LIMIT + 2000):  # each answered by a bad_json error
+        await ws.send("{")
+    got = []
+    with pytest.raises(ConnectionClosed):
+        while True:
+            got.append(json.loads(await ws.recv()))
+    return got, ws.close_code
+
+
+# 1013 since the error table: it was 1008 here while admission's `overloaded` was 1013.
+def test_a_client_that_never_reads_is_closed_1013(server: Server) -> None:
     async def go() -> tuple[list[dict], int | None]:
-        sock = tiny_receive_buffer(server)
-        async with ws_connect(f"{server.ws}/v1/stream?device_id=deaf", sock=sock,
-                              max_queue=1) as ws:  # fmt: skip
-            for _ in range(CONTROL_LIMIT + 2000):  # each answered by a bad_json error
-                await ws.send("{")
-            got = []
-            with pytest.raises(ConnectionClosed):
-                while True:
-                    got.append(json.loads(await ws.recv()))
-            return got, ws.close_code
+        async with deaf(server, "deaf") as ws:
+            return await flood(ws)
 
     got, code = asyncio.run(go())
-    assert code == 1008 and got[-1]["code"] == "overloaded"
+    assert code == 1013 and got[-1]["code"] == "overloaded"
     assert {m["code"] for m in got[1:-1]} == {"bad_json"} and got[0]["type"] == "ready"
+
+
+def test_overloaded_closes_alike_at_admission_and_mid_stream(tmp_path: Path) -> None:
+    async def go(srv: Server) -> tuple[list[dict], int, list[dict], int | None]:
+        async with deaf(srv, "deaf") as ws:
+            await ws.send("{")
+            assert json.loads(await ws.recv())["type"] == "ready"  # admitted: capacity full
+            refused, at_admission, _ = await closing(f"{srv.ws}/v1/stream?device_id=second")
+            got, mid_stream = await flood(ws)
+        return refused, at_admission, got, mid_stream
+
+    with serve(tmp_path / "ionet.log", env={"IONET_MAX_SESSIONS": "1"}) as srv:
+        refused, at_admission, got, mid_stream = asyncio.run(go(srv))
+        assert srv.metric("ionet_errors_total", code="overloaded") == 2
+    assert [m["code"] for m in refused] == ["overloaded"] and got[-1]["code"] == "overloaded"
+    assert at_admission == mid_stream == 1013
 
 
 def test_an_amplifying_frame_is_not_bridged_and_the_session_goes_on(server: Server) -> None:

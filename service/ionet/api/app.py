@@ -16,19 +16,20 @@ from starlette.exceptions import HTTPException
 
 from ionet import __version__
 from ionet.api.devices.routes import router as devices_router
-from ionet.api.errors import ApiError, Code
+from ionet.api.errors import TABLE, ApiError, Code
+from ionet.api.errors_http import http_error
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.routes import router as ingest_router
 from ionet.api.page import router as page_router
 from ionet.api.rest.pool import RestPool
-from ionet.api.rest.routes import error_response
 from ionet.api.rest.routes import router as rest_router
 from ionet.api.service import Service
 from ionet.api.settings import Settings
 from ionet.api.stream.route import router as stream_router
 
 log = logging.getLogger(__name__)
-HTTP_CODES = {404: Code.NOT_FOUND, 405: Code.METHOD_NOT_ALLOWED, 413: Code.TOO_LARGE}
+# The framework's own refusals, named by the code whose status they have.
+HTTP_CODES = {TABLE[c].status: c for c in (Code.NOT_FOUND, Code.METHOD_NOT_ALLOWED, Code.TOO_LARGE)}
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -66,11 +67,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(ApiError)
     async def api_error(request: Request, err: ApiError) -> JSONResponse:
-        return error_response(service, err)
+        return http_error(service.metrics, err)
 
-    # Errors raised by the framework get the same {code, message} body as the API's own.
+    # Errors raised by the framework get the same {code, message} body as the API's own, with
+    # the status the framework chose (any other than those of HTTP_CODES is `bad_request`).
     @app.exception_handler(HTTPException)
-    async def http_error(request: Request, err: HTTPException) -> JSONResponse:
+    async def framework_error(request: Request, err: HTTPException) -> JSONResponse:
         code = HTTP_CODES.get(err.status_code, Code.BAD_REQUEST)
         service.metrics.errors.labels(code=code).inc()
         body = {"code": code, "message": str(err.detail)}
@@ -78,16 +80,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, err: RequestValidationError) -> JSONResponse:
-        service.metrics.errors.labels(code=Code.BAD_REQUEST).inc()
         first = err.errors()[0] if err.errors() else {}
         where = ".".join(str(p) for p in first.get("loc", ())) or "request"
         message = f"{where}: {first.get('msg', 'invalid')}"
-        return JSONResponse({"code": Code.BAD_REQUEST, "message": message}, 422)
+        return http_error(service.metrics, ApiError(Code.BAD_REQUEST, message))
 
     @app.exception_handler(Exception)
     async def internal_error(request: Request, err: Exception) -> JSONResponse:
         log.exception("%s %s failed", request.method, request.url.path)
-        return error_response(service, ApiError(Code.INTERNAL, "internal error; see the log"))
+        return http_error(service.metrics, ApiError(Code.INTERNAL, "internal error; see the log"))
 
     def openapi() -> dict[str, Any]:
         """The schema, with the attachments the loaded models accept as an enum."""

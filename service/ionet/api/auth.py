@@ -19,10 +19,10 @@ from enum import StrEnum
 
 import jwt
 from starlette.requests import HTTPConnection
-from starlette.status import WS_1008_POLICY_VIOLATION
 from starlette.websockets import WebSocket
 
 from ionet.api.errors import ApiError, Code
+from ionet.api.errors_ws import refuse
 from ionet.api.settings import Settings
 
 ALGORITHM = "HS256"
@@ -126,14 +126,12 @@ def require(scope: Scope | None) -> Callable[[HTTPConnection], Grant | None]:
 
 async def authorized(ws: WebSocket, scope: Scope, device_id: str | None) -> bool:
     """On an accepted WebSocket: whether `authorize` passes; if not, the client has been
-    sent the error and the socket closed with 1008."""
+    sent the error and the socket closed."""
     try:
         authorize(ws, scope, device_id)
         return True
     except ApiError as err:
-        ws.app.state.service.metrics.errors.labels(code=err.code).inc()
-        await ws.send_json({"type": "error", "code": err.code, "message": err.message})
-        await ws.close(WS_1008_POLICY_VIOLATION, err.message.encode()[:120].decode(errors="ignore"))
+        await refuse(ws, ws.app.state.service.metrics, err)
         return False
 
 

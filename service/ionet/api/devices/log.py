@@ -13,8 +13,6 @@ from bisect import bisect_right
 from collections import OrderedDict
 from dataclasses import asdict
 
-from starlette.status import WS_1008_POLICY_VIOLATION
-
 from ionet.api.errors import ApiError
 from ionet.api.stream.outbox import Close, Outbox
 from ionet.api.stream.session import Session
@@ -102,7 +100,7 @@ class DevicePoses:
             try:
                 outbox.put_control(message)
             except ApiError as err:  # a watcher that never reads: let it go
-                outbox.close(Close(WS_1008_POLICY_VIOLATION, err.message))
+                outbox.close(Close(err.close_code, err.close_reason))
 
     def watch(self, device: str, since: float | None) -> Outbox:
         """A watcher's send queue, primed with the current session's poses after `since`."""

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 
 from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
-from starlette.status import WS_1008_POLICY_VIOLATION
 
 from ionet.api.devices.log import pose_dict
 from ionet.api.errors import ApiError, Code
-from ionet.api.errors_http import http_error
+from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
 from ionet.api.stream.outbox import Close, Outbox
 from ionet.api.stream.protocol import DEVICE_ID
@@ -36,13 +34,10 @@ def _since(value: str | None) -> float | None:
 @router.get("/v1/devices/{device_id}/poses", summary="Poses of a device's current session")
 async def poses(request: Request, device_id: str) -> JSONResponse:
     service: Service = request.app.state.service
-    try:
-        since = _since(request.query_params.get("since"))
-        log = service.devices.logs.get(device_id)
-        if log is None:
-            raise ApiError(Code.UNKNOWN_DEVICE, f"no session of device {device_id!r} is known")
-    except ApiError as err:
-        return http_error(service, err)
+    since = _since(request.query_params.get("since"))
+    log = service.devices.logs.get(device_id)
+    if log is None:
+        raise ApiError(Code.UNKNOWN_DEVICE, f"no session of device {device_id!r} is known")
     body = {
         "device_id": device_id,
         "session": log.session,
@@ -72,10 +67,7 @@ async def watch(ws: WebSocket) -> None:
             raise ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 of [A-Za-z0-9_.-]")
         since = _since(ws.query_params.get("since"))
     except ApiError as err:
-        service.metrics.errors.labels(code=err.code).inc()
-        await ws.send_text(json.dumps({"type": "error", "code": err.code, "message": err.message}))
-        await ws.close(WS_1008_POLICY_VIOLATION, err.message[:120])
-        return
+        return await refuse(ws, service.metrics, err)
     outbox = service.devices.watch(device, since)
     sender = asyncio.create_task(_send(ws, outbox))
     try:

@@ -7,7 +7,6 @@ from fastapi.responses import JSONResponse
 
 from ionet.api.drops import MALFORMED
 from ionet.api.errors import ApiError, Code
-from ionet.api.errors_http import http_error
 from ionet.api.ingest.convention import FRAMES
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.sensor_logger import PushError, convert, parse
@@ -24,13 +23,6 @@ router = APIRouter()
 )
 async def sensor_logger(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
-    try:
-        return await _ingest(request, service)
-    except ApiError as err:
-        return http_error(service, err)
-
-
-async def _ingest(request: Request, service: Service) -> JSONResponse:
     push = parse(await read_body(request, service.settings.max_body_bytes))
     if push.is_test:
         return JSONResponse({"status": "ok", "test": True})

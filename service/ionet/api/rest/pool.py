@@ -26,6 +26,8 @@ from ionet.api.settings import Settings
 log = logging.getLogger(__name__)
 # Long enough for a running job to end; then the worker is killed (the server is going away).
 STOP_GRACE_S = 5.0
+# Seconds a refused (`overloaded`) REST client is told to wait: about one job's time.
+RETRY_AFTER_S = 2.0
 
 
 class RestPool:
@@ -71,6 +73,7 @@ class RestPool:
                 Code.OVERLOADED,
                 f"{self.settings.rest_concurrency} REST job(s) running and "
                 f"{self._waiting} waiting; retry later",
+                RETRY_AFTER_S,
             )
         self._waiting += 1
         try:

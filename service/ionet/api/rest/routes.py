@@ -10,7 +10,7 @@ from prometheus_client import CONTENT_TYPE_LATEST
 
 from ionet.api.auth import Scope, require
 from ionet.api.drops import count_drops
-from ionet.api.errors import ApiError, Code
+from ionet.api.errors import TABLE, ApiError, Code
 from ionet.api.rest.pool import RestPool
 from ionet.api.rest.schemas import ErrorBody, TrajectoryRequest, TrajectoryResponse, inline_refs
 from ionet.api.rest.trajectory import read_body
@@ -18,30 +18,18 @@ from ionet.api.service import Service
 
 router = APIRouter()
 
-STATUS = {
-    Code.BAD_JSON: 400,
-    Code.BAD_SAMPLES: 400,
-    Code.NO_TOKEN: 401,
-    Code.BAD_TOKEN: 401,
-    Code.TOKEN_EXPIRED: 401,
-    Code.WRONG_DEVICE: 403,
-    Code.WRONG_SCOPE: 403,
-    Code.BAD_ORIGIN: 403,
-    Code.BAD_ATTACHMENT: 422,
-    Code.BAD_INITIAL: 422,
-    Code.TOO_LARGE: 413,
-    Code.UNSUPPORTED_MEDIA_TYPE: 415,
-    Code.NOT_READY: 503,
-    Code.OVERLOADED: 503,
-}
-# Seconds a refused (`overloaded`) REST client is told to wait: about one job's time.
-RETRY_AFTER_S = 2
+# What /v1/models and /v1/trajectory may answer, for the OpenAPI schema (statuses: errors.py).
+REST_CODES = (
+    Code.BAD_JSON, Code.BAD_SAMPLES, Code.NO_TOKEN, Code.BAD_TOKEN, Code.TOKEN_EXPIRED,
+    Code.WRONG_DEVICE, Code.WRONG_SCOPE, Code.BAD_ORIGIN, Code.BAD_ATTACHMENT, Code.BAD_INITIAL,
+    Code.TOO_LARGE, Code.UNSUPPORTED_MEDIA_TYPE, Code.NOT_READY, Code.OVERLOADED,
+)  # fmt: skip
 ERRORS: dict[int | str, dict[str, Any]] = {
     status: {
         "model": ErrorBody,
-        "description": " | ".join(c for c in STATUS if STATUS[c] == status),
+        "description": " | ".join(c for c in REST_CODES if TABLE[c].status == status),
     }
-    for status in sorted(set(STATUS.values()))
+    for status in sorted({TABLE[c].status for c in REST_CODES})
 }
 # Every /v1 HTTP endpoint: a token with the `rest` scope (when IONET_AUTH_SECRET is set).
 REST_AUTH = [Depends(require(Scope.REST))]
@@ -56,15 +44,6 @@ BODY = {
         },
     }
 }
-
-
-def error_response(service: Service, err: ApiError) -> JSONResponse:
-    service.metrics.errors.labels(code=err.code).inc()
-    status = STATUS.get(err.code, 500)
-    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
-    if err.code == Code.OVERLOADED:
-        headers = {"Retry-After": str(RETRY_AFTER_S)}
-    return JSONResponse({"code": err.code, "message": err.message}, status, headers)
 
 
 def _service(request: Request) -> Service:

@@ -47,6 +47,7 @@ class TrajectoryResponse(BaseModel):
 class ErrorBody(BaseModel):
     code: str
     message: str
+    retry_after_s: float | None = Field(None, description="on a refusal that passes with time")
 
 
 def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:

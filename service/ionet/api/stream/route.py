@@ -4,22 +4,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
 import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
-from starlette.status import (
-    WS_1003_UNSUPPORTED_DATA,
-    WS_1008_POLICY_VIOLATION,
-    WS_1009_MESSAGE_TOO_BIG,
-    WS_1012_SERVICE_RESTART,
-    WS_1013_TRY_AGAIN_LATER,
-)
 from starlette.types import Message
 
 from ionet.api.auth import Scope, authorized
 from ionet.api.errors import ApiError, Code
+from ionet.api.errors_ws import refuse
 from ionet.api.metrics import Metrics
 from ionet.api.service import Service
 from ionet.api.stream.outbox import Close, Outbox
@@ -41,16 +34,7 @@ router = APIRouter()
 # How long a closing connection may take to flush what is queued before it is cut.
 FLUSH_TIMEOUT_S = 10.0
 
-UNSUPPORTED = WS_1003_UNSUPPORTED_DATA
-POLICY = WS_1008_POLICY_VIOLATION
-TOO_BIG = WS_1009_MESSAGE_TOO_BIG
 HELLO_FIRST = "a hello is only allowed as the first frame"
-
-
-async def _refuse(ws: WebSocket, metrics: Metrics, err: ApiError, close_code: int) -> None:
-    metrics.errors.labels(code=err.code).inc()
-    await ws.send_text(json.dumps({"type": "error", **err.body()}))
-    await ws.close(close_code, err.message[:120])
 
 
 async def _send(ws: WebSocket, outbox: Outbox, metrics: Metrics) -> None:
@@ -79,16 +63,16 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
     size = len(data) if data is not None else len((text or "").encode())
     if size > service.settings.max_frame_bytes:
         limit = service.settings.max_frame_bytes
-        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{size} bytes over {limit}"), TOO_BIG)
+        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{size} bytes over {limit}"))
         return
     try:
         msg = parse_binary(data) if data is not None else parse_text(text or "")
     except FrameError as err:
         if err.code is Code.BAD_HELLO:
             if session.started:
-                session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST), POLICY)
+                session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST))
             else:
-                session.fail(err, UNSUPPORTED)
+                session.fail(err)
             return
         if not session.started:
             session.start(None, service.ready_info)
@@ -96,7 +80,7 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         return
     if isinstance(msg, Hello):
         if session.started:
-            session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST), POLICY)
+            session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST))
             return
         state = await service.load_state(session.device_id) if msg.resume else None
         if state is not None:
@@ -107,7 +91,7 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         try:
             session.start(msg, service.ready_info)
         except ApiError as err:
-            session.fail(err, UNSUPPORTED)
+            session.fail(err)
         return
     if not session.started:
         session.start(None, service.ready_info)
@@ -130,7 +114,7 @@ async def _receive(ws: WebSocket, session: Session, service: Service) -> bool:
         try:
             await _handle(session, service, message)
         except ApiError as err:  # only `overloaded`: the client does not read its errors
-            session.fail(err, POLICY)
+            session.fail(err)
     return True
 
 
@@ -138,12 +122,7 @@ async def _close_when_idle(session: Session, idle_s: float) -> None:
     """Close a stream that has sent no samples for `idle_s` (IONET_IDLE_TIMEOUT_S)."""
     while (left := session.last_active + idle_s - time.monotonic()) > 0:
         await asyncio.sleep(left)
-    session.fail(ApiError(Code.IDLE_TIMEOUT, f"no samples for {idle_s:g} s"), POLICY)
-
-
-CLOSE_CODES = {Code.DRAINING: WS_1012_SERVICE_RESTART, Code.NOT_READY: WS_1013_TRY_AGAIN_LATER,
-               Code.TOO_MANY_SESSIONS: WS_1013_TRY_AGAIN_LATER,
-               Code.OVERLOADED: WS_1013_TRY_AGAIN_LATER}  # fmt: skip
+    session.fail(ApiError(Code.IDLE_TIMEOUT, f"no samples for {idle_s:g} s"))
 
 
 @router.websocket("/v1/stream")
@@ -154,12 +133,12 @@ async def stream(ws: WebSocket) -> None:
     device_id = ws.query_params.get("device_id", "")
     if not DEVICE_ID.fullmatch(device_id):
         err = ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 characters of [A-Za-z0-9_.-]")
-        return await _refuse(ws, metrics, err, POLICY)
+        return await refuse(ws, metrics, err)
     if not await authorized(ws, Scope.STREAM, device_id):
         return
     refusal = service.refusal(device_id, ws.client.host if ws.client else "")
     if refusal is not None:
-        return await _refuse(ws, metrics, refusal, CLOSE_CODES.get(refusal.code, POLICY))
+        return await refuse(ws, metrics, refusal)
 
     session = await service.open_session(device_id, ws.client.host if ws.client else "")
     sender = asyncio.create_task(_send(ws, session.outbox, metrics))

@@ -22,15 +22,12 @@ from math import isfinite
 from typing import Any
 
 import numpy as np
-from starlette.status import (
-    WS_1008_POLICY_VIOLATION,
-    WS_1011_INTERNAL_ERROR,
-    WS_1012_SERVICE_RESTART,
-)
+from starlette.status import WS_1000_NORMAL_CLOSURE
 
 from ionet.api.batching import Batcher
 from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code
+from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
 from ionet.api.state import StateStore
 from ionet.api.stream.fairness import WindowBucket
@@ -144,18 +141,15 @@ class Session:
                 self.metrics.samples_dropped.labels(reason=MALFORMED).inc(err.rows)
         self.outbox.put_control(frame)
 
-    def fail(self, err: ApiError, close_code: int) -> None:
-        """Report an error that ends the session, then close without sending queued poses."""
+    def fail(self, err: ApiError) -> None:
+        """Report an error that ends the session, then close (with the code's close code)
+        without sending queued poses."""
         self.metrics.errors.labels(code=err.code).inc()
-        final = json.dumps({"type": "error", "code": err.code, "message": err.message})
-        # A close reason is limited to 123 bytes; the error frame carries the whole message.
-        reason = err.message.encode()[:120].decode(errors="ignore")
-        self.outbox.close(Close(close_code, reason, final=final))
+        self.outbox.close(Close(err.close_code, err.close_reason, final=error_frame(err)))
 
     def replaced(self) -> None:
-        """A newer connection of this device took over: end this one (`replaced`, 1008)."""
-        err = ApiError(Code.REPLACED, "a newer connection of this device")
-        self.fail(err, WS_1008_POLICY_VIOLATION)
+        """A newer connection of this device took over: end this one (`replaced`)."""
+        self.fail(ApiError(Code.REPLACED, "a newer connection of this device"))
 
     def _check_seq(self, seq: int) -> None:
         expected, self.next_seq = self.next_seq, (seq + 1) % SEQ_MOD
@@ -257,10 +251,7 @@ class Session:
             self._broken = True
             self._forget_pending()
             self._room.set()
-            self.fail(
-                ApiError(Code.INTERNAL, "inference failed; see the server log"),
-                WS_1011_INTERNAL_ERROR,
-            )
+            self.fail(ApiError(Code.INTERNAL, "inference failed; see the server log"))
 
     async def finish(self) -> None:
         """The client's `end`: complete every window, send all poses, a summary, then close."""
@@ -273,7 +264,8 @@ class Session:
             "dropped_poses": self.outbox.dropped,
             "counters": counters,
         }
-        self.outbox.close(Close(1000, "end of stream", drain=True, final=json.dumps(summary)))
+        end = Close(WS_1000_NORMAL_CLOSURE, "end of stream", drain=True, final=json.dumps(summary))
+        self.outbox.close(end)
 
     def checkpoint_state(self) -> dict[str, Any]:
         """Plain JSON-able state of the stream; complete while no window is in flight."""
@@ -315,14 +307,15 @@ class Session:
 
     async def drain(self) -> None:
         """The server is stopping: finish the windows, checkpoint, send every pose, then close
-        with 1012 and the `resume_t` of the last checkpoint saved (the resumed `ready` has it
-        too, and is the one to go by)."""
+        (`draining`) with the `resume_t` of the last checkpoint saved (the resumed `ready` has
+        it too, and is the one to go by)."""
         self.draining = True
         await self.checkpoint()
-        final = {"type": "error", "code": Code.DRAINING, "resume_t": self.saved_t,
-                 "message": "the server is restarting: reconnect and resume"}  # fmt: skip
-        self.metrics.errors.labels(code=Code.DRAINING).inc()
-        self.outbox.close(Close(WS_1012_SERVICE_RESTART, "reconnect and resume", drain=True,
+        err = ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")
+        final = {"type": "error", "code": err.code, "resume_t": self.saved_t,
+                 "message": err.message}  # fmt: skip
+        self.metrics.errors.labels(code=err.code).inc()
+        self.outbox.close(Close(err.close_code, "reconnect and resume", drain=True,
                                 final=json.dumps(final)))  # fmt: skip
 
     def _forget_pending(self) -> None:

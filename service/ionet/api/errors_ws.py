@@ -1,0 +1,21 @@
+"""An error on a WebSocket: the `error` message, then the close code of its table row."""
+
+from __future__ import annotations
+
+import json
+
+from starlette.websockets import WebSocket
+
+from ionet.api.errors import ApiError
+from ionet.api.metrics import Metrics
+
+
+def error_frame(err: ApiError) -> str:
+    return json.dumps({"type": "error", **err.body()})
+
+
+async def refuse(ws: WebSocket, metrics: Metrics, err: ApiError) -> None:
+    """End an accepted socket that never got a session (the client can tell why)."""
+    metrics.errors.labels(code=err.code).inc()
+    await ws.send_text(error_frame(err))
+    await ws.close(err.close_code, err.close_reason)
