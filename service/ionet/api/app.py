@@ -21,7 +21,6 @@ from ionet.api.errors_http import http_error
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.routes import router as ingest_router
 from ionet.api.page import router as page_router
-from ionet.api.rest.pool import RestPool
 from ionet.api.rest.routes import router as rest_router
 from ionet.api.service import Service
 from ionet.api.settings import Settings
@@ -35,14 +34,13 @@ HTTP_CODES = {TABLE[c].status: c for c in (Code.NOT_FOUND, Code.METHOD_NOT_ALLOW
 def create_app(settings: Settings | None = None) -> FastAPI:
     """An app that starts answering at once; /readyz turns 200 once models are warm."""
     service = Service(settings or Settings())
-    rest_pool = RestPool(service.settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Loading and warming take seconds: /healthz answers meanwhile, /readyz says 503. The
         # REST workers (processes of their own) load their models at the same time.
         loading = asyncio.create_task(asyncio.to_thread(service.load))
-        workers = asyncio.create_task(asyncio.to_thread(rest_pool.start))
+        workers = asyncio.create_task(asyncio.to_thread(service.rest.start))
         claims = asyncio.create_task(service.store.watch_claims(service.on_claim))
         try:
             yield
@@ -50,7 +48,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             claims.cancel()
             await loading
             await workers
-            await asyncio.to_thread(rest_pool.stop)
+            await asyncio.to_thread(service.rest.stop)
             service.stop()
             await service.aclose()
 
@@ -62,7 +60,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
-    app.state.rest_pool = rest_pool
     app.state.ingest = Feeds(service)
 
     @app.exception_handler(ApiError)

@@ -1,4 +1,6 @@
-"""What one server process holds: settings, metrics, models, the batcher and open sessions."""
+"""What one server process holds: settings, metrics, models, the batcher, open sessions and
+the REST pool. The transports (REST routes, the stream socket) translate HTTP and WebSocket
+to and from its calls: admission (`refusal`, `open_session`), streams, `trajectory`."""
 
 from __future__ import annotations
 
@@ -10,14 +12,16 @@ from typing import Any
 
 from ionet.api.batching import Batcher
 from ionet.api.devices import DevicePoses
-from ionet.api.drops import DROP_REASONS
+from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code
 from ionet.api.metrics import Metrics
+from ionet.api.rest.pool import RestPool
 from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
 from ionet.api.stream.fairness import WindowBucket
 from ionet.api.stream.session import Session
 from ionet.core.registry import ModelRegistry
+from ionet.core.tracker import Drops
 from ionet.core.windows import RATE_HZ, STRIDE
 
 log = logging.getLogger(__name__)
@@ -45,6 +49,7 @@ class Service:
         self.draining = False  # SIGTERM: no new sessions
         self.capacity = settings.capacity  # streams admitted at once
         self.metrics.capacity.set(self.capacity)
+        self.rest = RestPool(settings)  # processes of their own; started beside `load`
 
     def load(self) -> None:
         """Load and warm every model, start the batcher; blocking, so run it off the loop."""
@@ -105,6 +110,20 @@ class Service:
                 s.retry_after_s,
             )
         return None
+
+    async def trajectory(self, body: bytes, content_type: str, query: dict[str, str]) -> bytes:
+        """`POST /v1/trajectory`'s JSON answer, counted in the metrics as a stream would be.
+        Parsing, the cost check and inference all run in a REST worker process."""
+        assert self.registry is not None
+        model = {"precision": self.registry.precision, "models": self.models}
+        answer = await self.rest.compute(body, content_type, query, model)
+        m, c = self.metrics, answer.counters
+        m.samples.inc(c["samples"] + sum(v for k, v in c.items() if k.startswith("dropped_")))
+        count_drops(m, Drops.of(c))
+        for name, n in answer.windows.items():
+            m.windows.labels(model=name).inc(n)
+        m.poses.inc(answer.poses)
+        return answer.body
 
     async def open_session(self, device_id: str, client: str) -> Session:
         """A new session for `device_id`, from now on its owner in the state store. An older

@@ -9,13 +9,10 @@ from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from ionet.api.auth import Scope, require
-from ionet.api.drops import count_drops
 from ionet.api.errors import TABLE, ApiError, Code
-from ionet.api.rest.pool import RestPool
 from ionet.api.rest.schemas import ErrorBody, TrajectoryRequest, TrajectoryResponse, inline_refs
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
-from ionet.core.tracker import Drops
 
 router = APIRouter()
 
@@ -56,7 +53,8 @@ def _service(request: Request) -> Service:
 
 @router.get("/healthz", summary="The process is alive (and did not fail to load its models)")
 async def healthz(request: Request) -> JSONResponse:
-    failure = request.app.state.service.failure or request.app.state.rest_pool.failure
+    service: Service = request.app.state.service
+    failure = service.failure or service.rest.failure
     if failure:
         return JSONResponse({"status": "failed", "message": failure}, 503)
     return JSONResponse({"status": "ok"})
@@ -65,7 +63,7 @@ async def healthz(request: Request) -> JSONResponse:
 @router.get("/readyz", summary="Models loaded and warmed at every batch size, REST workers started")
 async def readyz(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
-    pool: RestPool = request.app.state.rest_pool
+    pool = service.rest
     if service.draining:
         return JSONResponse({"status": "draining"}, 503)
     if service.ready and pool.ready:
@@ -97,18 +95,7 @@ async def metrics(request: Request) -> Response:
 )
 async def trajectory(request: Request) -> Response:
     service = _service(request)
-    pool: RestPool = request.app.state.rest_pool
     body = await read_body(request, service.settings.max_body_bytes)
-    assert service.registry is not None
-    model = {"precision": service.registry.precision, "models": service.models}
     content_type = request.headers.get("content-type", "")
-    # Parsing, the cost check and inference all run in a REST worker process.
-    answer = await pool.compute(body, content_type, dict(request.query_params), model)
-    m = service.metrics
-    c = answer.counters
-    m.samples.inc(c["samples"] + sum(v for k, v in c.items() if k.startswith("dropped_")))
-    count_drops(m, Drops.of(c))
-    for name, n in answer.windows.items():
-        m.windows.labels(model=name).inc(n)
-    m.poses.inc(answer.poses)
-    return Response(answer.body, media_type="application/json")
+    answer = await service.trajectory(body, content_type, dict(request.query_params))
+    return Response(answer, media_type="application/json")
