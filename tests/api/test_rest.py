@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import SERVER_ENV, Server, serve, walk
+from ionet.api.rest.schemas import TrajectoryResponse
 
 SAMPLES = walk("pocket", 6.0, seed=3)
 
@@ -37,6 +38,12 @@ def test_json_trajectory(server: Server, models: list[dict[str, str]]) -> None:
     assert body["counters"]["samples"] == len(SAMPLES)
     # The initial pose is where integration starts: the first stride moves little from it.
     assert abs(poses[0]["x"] - 1.0) < 0.5 and abs(poses[0]["y"] + 2.0) < 0.5
+
+
+def test_the_answer_is_the_documented_schema(server: Server) -> None:
+    # The worker writes the JSON by hand (api/rest/worker.py); the schema documents it.
+    body = server.post("/v1/trajectory", json={"samples": SAMPLES.tolist()}).json()
+    assert TrajectoryResponse.model_validate(body, strict=True).model_dump() == body
 
 
 def test_csv_gives_the_json_poses(server: Server) -> None:
