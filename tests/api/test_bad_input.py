@@ -13,7 +13,7 @@ import pytest
 
 from conftest import SERVER_ENV, Server, closing, walk
 from ionet_client import connect
-from ionet_client.wire import json_frame
+from ionet_client.wire import binary_frame, json_frame
 
 SAMPLES = walk("handheld", 4.0, seed=5)
 
@@ -51,6 +51,16 @@ def test_huge_finite_values_are_dropped_not_turned_into_nan(server: Server) -> N
     assert len(poses) == 40 and np.isfinite([[p["x"], p["y"], p["psi"]] for p in poses]).all()
     assert msgs[-1]["type"] == "end" and msgs[-1]["counters"]["samples"] == 399
     assert server.metric("ionet_samples_dropped_total", reason="out_of_range") == before + 2
+
+
+def test_infinite_values_are_non_finite_not_out_of_range(server: Server) -> None:
+    rows = SAMPLES.copy()
+    rows[105, 2] = np.inf
+    rows[207, 4] = -np.inf
+    frames = [binary_frame(k, rows[lo : lo + 10]) for k, lo in enumerate(range(0, 401, 10))]
+    msgs = asyncio.run(session(server, "infinite", *frames))
+    assert [m["code"] for m in msgs if m["type"] == "error"] == ["non_finite"] * 2
+    assert msgs[-1]["type"] == "end" and msgs[-1]["counters"]["dropped_nonfinite"] == 2
 
 
 def test_rest_refuses_huge_values(server: Server) -> None:

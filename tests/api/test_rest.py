@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -14,6 +15,7 @@ from conftest import SERVER_ENV, Server, serve, walk
 from ionet.api.rest.schemas import TrajectoryResponse
 
 SAMPLES = walk("pocket", 6.0, seed=3)
+JSON = "application/json"
 
 
 def csv_body(samples: np.ndarray) -> bytes:
@@ -67,11 +69,30 @@ def test_dropped_samples_are_counted(server: Server) -> None:
     assert server.metric("ionet_samples_dropped_total", reason="out_of_order") == before + 1
 
 
+def test_non_finite_rows_are_dropped_and_counted_as_on_a_stream(server: Server) -> None:
+    rows = SAMPLES.copy()
+    rows[30, 6] = np.nan
+    rows[60, 0] = np.inf
+    before = server.metric("ionet_samples_dropped_total", reason="non_finite")
+    as_csv = server.post(
+        "/v1/trajectory", content=csv_body(rows), headers={"Content-Type": "text/csv"}
+    )
+    assert as_csv.status_code == 200, as_csv.text
+    body = as_csv.json()
+    assert body["counters"]["dropped_nonfinite"] == 2
+    assert body["counters"]["samples"] == len(rows) - 2
+    assert np.isfinite([[p["x"], p["y"], p["psi"]] for p in body["poses"]]).all()
+    text = json.dumps({"samples": rows.tolist()})  # NaN and Infinity, as Python's json writes
+    as_json = server.post("/v1/trajectory", content=text, headers={"Content-Type": JSON})
+    assert as_json.status_code == 200, as_json.text
+    assert as_json.json()["poses"] == body["poses"]
+    assert server.metric("ionet_samples_dropped_total", reason="non_finite") == before + 4
+
+
 BAD = [
     ("bad_json", 400, b'{"samples": [[0, 1,', "application/json"),
     ("bad_samples", 400, b'{"samples": [[0, 1, 2, 3]]}', "application/json"),
     ("bad_samples", 400, b'{"samples": []}', "application/json"),
-    ("bad_samples", 400, b'{"samples": [[0, 0, 0, 9.8, 0, 0, NaN]]}', "application/json"),
     ("bad_samples", 400, b'{"attachment": "pocket"}', "application/json"),
     ("bad_samples", 400, b"t,ax,ay\n0,1,2\n", "text/csv"),
     ("bad_attachment", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "attachment": "car"}',

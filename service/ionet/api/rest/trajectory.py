@@ -54,7 +54,8 @@ def _code_for(err: ValidationError) -> Code:
 
 def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
     """JSON (`TrajectoryRequest`) or CSV with header t,ax,ay,az,gx,gy,gz, its values within
-    the stream's range (finite huge values would make every later pose non-finite).
+    the stream's range (finite huge values would make every later pose non-finite). Rows
+    holding NaN or infinity are dropped and counted by the tracker, as on a stream.
 
     A CSV body takes `attachment`, `x`, `y` and `psi` from the query string instead.
     """
@@ -75,14 +76,15 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
                 e = err.errors()[0]
                 where = ".".join(str(p) for p in e["loc"]) or "body"
                 raise ApiError(_code_for(err), f"{where}: {e['msg']}") from None
-            rec = samples_to_recording(np.array(req.samples, dtype=np.float64).reshape(-1, 7))
+            rows = np.array(req.samples, dtype=np.float64).reshape(-1, 7)
+            rec = samples_to_recording(rows, keep_nonfinite=True)
             return Job(rec.t, rec.imu, req.attachment, req.initial.as_tuple())
         if media == "text/csv":
             try:
                 text = body.decode()
             except UnicodeDecodeError:
                 raise ApiError(Code.BAD_SAMPLES, "CSV body is not UTF-8") from None
-            rec = parse_csv(text)
+            rec = parse_csv(text, keep_nonfinite=True)
             try:
                 x, y, psi = (float(query.get(k, 0.0)) for k in ("x", "y", "psi"))
             except ValueError:

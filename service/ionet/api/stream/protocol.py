@@ -101,9 +101,13 @@ _MODELS: dict[str, type[BaseModel]] = {
 
 
 def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX (NaN is not one)."""
-    a = np.abs(x)
-    return (np.abs(t) > T_MAX) | (a > _LIMITS).any(axis=1)
+    """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX. NaN and ±inf are not
+    such values: the tracker drops and counts those rows as `non_finite`."""
+    with np.errstate(invalid="ignore"):
+        huge_t = np.isfinite(t) & (np.abs(t) > T_MAX)
+        a = np.abs(x)
+        huge_x = (np.isfinite(a) & (a > _LIMITS)).any(axis=1)
+    return huge_t | huge_x
 
 
 _LIMITS = np.array([ACC_MAX] * 3 + [GYRO_MAX] * 3)

@@ -18,16 +18,22 @@ class RecordingFormatError(ValueError):
 
 
 def samples_to_recording(
-    samples: np.ndarray, name: str = "user", attachment: str | None = None
+    samples: np.ndarray,
+    name: str = "user",
+    attachment: str | None = None,
+    keep_nonfinite: bool = False,
 ) -> Recording:
-    """Validate an [N,7] array of wire-layout rows and wrap it as a `Recording`."""
+    """Validate an [N,7] array of wire-layout rows and wrap it as a `Recording`.
+
+    A row holding NaN or infinity is refused, unless `keep_nonfinite`: then it is left for
+    the tracker, which drops and counts it as it does on a stream (the REST path)."""
     arr = np.asarray(samples, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != len(COLUMNS):
         raise RecordingFormatError(f"samples must be rows of {len(COLUMNS)} numbers {COLUMNS}")
     if len(arr) == 0:
         raise RecordingFormatError("no samples")
     bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
+    if bad.any() and not keep_nonfinite:
         raise RecordingFormatError(f"row {int(np.argmax(bad))} holds a non-finite value")
     if attachment is not None and attachment not in PLACEMENTS:
         raise RecordingFormatError(f"unknown attachment {attachment!r}; one of {PLACEMENTS}")
@@ -36,7 +42,7 @@ def samples_to_recording(
     )
 
 
-def parse_csv(text: str, name: str = "user") -> Recording:
+def parse_csv(text: str, name: str = "user", keep_nonfinite: bool = False) -> Recording:
     """CSV with the header `t,ax,ay,az,gx,gy,gz` (columns in any order)."""
     lines = text.lstrip("\ufeff").splitlines()
     if not lines:
@@ -54,7 +60,8 @@ def parse_csv(text: str, name: str = "user") -> Recording:
         raise RecordingFormatError(f"CSV body is not numeric: {err}") from err
     if table.shape[1] != len(header):
         raise RecordingFormatError(f"rows have {table.shape[1]} columns, header {len(header)}")
-    return samples_to_recording(table[:, [header.index(c) for c in COLUMNS]], name)
+    rows = table[:, [header.index(c) for c in COLUMNS]]
+    return samples_to_recording(rows, name, keep_nonfinite=keep_nonfinite)
 
 
 def parse_json(text: str, name: str = "user") -> Recording:
