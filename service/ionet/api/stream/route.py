@@ -27,6 +27,7 @@ from ionet.api.stream.protocol import (
     parse_binary,
     parse_text,
 )
+from ionet.api.stream.protocol import Message as ClientMessage
 from ionet.api.stream.session import Session
 
 log = logging.getLogger(__name__)
@@ -65,19 +66,14 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         limit = service.settings.max_frame_bytes
         session.fail(ApiError(Code.FRAME_TOO_BIG, f"{size} bytes over {limit}"))
         return
+    msg: ClientMessage | FrameError
     try:
         msg = parse_binary(data) if data is not None else parse_text(text or "")
     except FrameError as err:
         if err.code is Code.BAD_HELLO:
-            if session.started:
-                session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST))
-            else:
-                session.fail(err)
+            session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST) if session.started else err)
             return
-        if not session.started:
-            session.start(None, service.ready_info)
-        session.report(err)
-        return
+        msg = err  # reported once the session has started, as any other frame is handled
     if isinstance(msg, Hello):
         if session.started:
             session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST))
@@ -93,9 +89,11 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         except ApiError as err:
             session.fail(err)
         return
-    if not session.started:
+    if not session.started:  # a stream without a hello runs on the defaults
         session.start(None, service.ready_info)
-    if isinstance(msg, Imu):
+    if isinstance(msg, FrameError):
+        session.report(msg)
+    elif isinstance(msg, Imu):
         await session.push(msg)
     elif isinstance(msg, SetAttachment):
         session.set_attachment(msg.value)
