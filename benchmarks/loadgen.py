@@ -19,7 +19,6 @@ import asyncio
 import contextlib
 import json
 import resource
-import struct
 import sys
 import time
 from collections import Counter
@@ -28,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
-RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
+from ionet.api.stream import wire
+
 RATE_HZ = 100
 FRAME = 10  # samples per frame
 PERIOD = FRAME / RATE_HZ  # 0.1 s: one frame, one stride
@@ -40,11 +39,11 @@ SLOT = 0.002  # send-schedule granularity [s]: at most 50 wake-ups per 0.1 s per
 @dataclass
 class Device:
     id: str
-    records: np.ndarray  # RECORD [frames * FRAME]
+    records: np.ndarray  # wire.RECORD [frames * FRAME]
     phase: float
     sent: np.ndarray  # monotonic send time per frame (NaN: not sent)
     received: np.ndarray  # monotonic pose arrival per frame (NaN: none)
-    blob: bytes = b""  # records.tobytes(), sliced per frame
+    blob: bytes = b""  # every binary frame of `records`, sliced per frame
     speed: float = 1.0
     tag: str = "device"
     ws: object | None = None
@@ -57,20 +56,24 @@ class Device:
 
 def device_records(source: np.ndarray, offset: int, n_samples: int, t0: float) -> np.ndarray:
     """`n_samples` records on a uniform 100 Hz clock, values from `source` (wrapping round)."""
-    rec = np.zeros(n_samples, RECORD)
+    rec = np.zeros(n_samples, wire.RECORD)
     rec["t"] = t0 + np.arange(n_samples) / RATE_HZ
     idx = (offset + np.arange(n_samples)) % len(source)
     rec["imu"] = source[idx]
     return rec
 
 
-_HEAD = struct.Struct("<IHH")  # seq, count, flags: the layout of HEADER
-_REC = RECORD.itemsize * FRAME
+_FRAME_BYTES = wire.frame_dtype(FRAME).itemsize
+
+
+def frame_blob(records: np.ndarray) -> bytes:
+    """Every frame of `records` (seq 0, 1, ...) serialised once, before the clock starts."""
+    return wire.frames(0, records["t"], records["imu"], FRAME).tobytes()
 
 
 def frame_bytes(dev: Device, k: int) -> bytes:
-    """Binary frame k: a packed header and a slice of the pre-serialised records."""
-    return _HEAD.pack(k, FRAME, 0) + dev.blob[k * _REC : (k + 1) * _REC]
+    """Binary frame k: a slice of the pre-serialised frames."""
+    return dev.blob[k * _FRAME_BYTES : (k + 1) * _FRAME_BYTES]
 
 
 async def _receive(dev: Device) -> None:
@@ -196,7 +199,7 @@ async def run(config: dict) -> dict:
             float(spec["phase"]), np.full(n, np.nan), np.full(n, np.nan), speed=speed,
             tag=spec.get("tag", "device"),
         ))  # fmt: skip
-        devices[-1].blob = devices[-1].records.tobytes()
+        devices[-1].blob = frame_blob(devices[-1].records)
     hello = {"type": "hello", "attachment": config.get("attachment", "auto")}
     gate = asyncio.Semaphore(32)
     await asyncio.wait_for(

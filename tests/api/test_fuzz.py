@@ -18,6 +18,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
 from conftest import Server
+from ionet.api.stream.wire import HEADER, RECORD
 
 DOCUMENTED_CLOSES = {1000, 1003, 1008, 1009, 1013}
 FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -29,10 +30,6 @@ def strict(text: str) -> Any:
         raise ValueError(f"{name} in a reply")
 
     return json.loads(text, parse_constant=refuse)
-
-
-HEADER = [("s", "<u4"), ("c", "<u2"), ("f", "<u2")]
-RECORD = [("t", "<f8"), ("imu", "<f4", (6,))]
 
 
 def header(seq: int, count: int, flags: int) -> bytes:

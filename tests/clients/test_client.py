@@ -7,13 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from ionet.api.stream.wire import HEADER, RECORD
 from ionet.replay_command import device_id
 from ionet_client.stream import stream_url
 from ionet_client.wire import MAX_RECORDS, binary_frame, json_frame
-
-# The layout docs/protocol.md gives for numpy.
-HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
-RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
 
 ROWS = np.array([[10.0, 0.5, -0.25, 9.81, 0.1, 0.2, 0.3]] * 3) + np.arange(3)[:, None] * 0.01
 

@@ -21,14 +21,14 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from ionet.api.stream.wire import encode
+
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 DASHBOARD = DEPLOY / "grafana" / "dashboards" / "ionet.json"
 HOST = "127.0.0.1"
 RATE_HZ = 100
 FRAME = 10  # samples per frame: one frame every 0.1 s, one stride each
-HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
-RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
 
 
 def free_port() -> int:
@@ -183,14 +183,6 @@ class Prometheus:
         raise TimeoutError(f"no result for {expr!r} within {timeout:.0f} s")
 
 
-def binary_frame(seq: int, t: np.ndarray, imu: np.ndarray) -> bytes:
-    head = np.zeros(1, HEADER)
-    head["seq"], head["count"] = seq, len(t)
-    rec = np.zeros(len(t), RECORD)
-    rec["t"], rec["imu"] = t, imu
-    return head.tobytes() + rec.tobytes()
-
-
 @dataclass
 class Script:
     """What one simulated device sends: uniform 100 Hz samples and scheduled extras.
@@ -256,10 +248,10 @@ async def _run_device(base_ws: str, script: Script, stop_at: float, out: Outcome
                 await ws.send(text)
             if k in script.replays and k > 0:
                 prev = slice((k - 1) * FRAME, k * FRAME)
-                await ws.send(binary_frame(seq, script.t[prev], script.imu[prev]))
+                await ws.send(encode(seq, script.t[prev], script.imu[prev]))
                 seq += 1
             sl = slice(k * FRAME, (k + 1) * FRAME)
-            await ws.send(binary_frame(seq, script.t[sl], script.imu[sl]))
+            await ws.send(encode(seq, script.t[sl], script.imu[sl]))
             seq += 1
             out.frames_sent += 1
             await asyncio.sleep(max(0.0, start + (k + 1) * FRAME / RATE_HZ - loop.time()))

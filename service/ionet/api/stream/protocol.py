@@ -1,7 +1,6 @@
 """Parsing of client messages (docs/protocol.md); no I/O, no session state.
 
-Binary frames: little-endian header `uint32 seq, uint16 count, uint16 flags=0`, then `count`
-records of `float64 t` and 6 x `float32` (ax, ay, az, gx, gy, gz), 32 bytes each.
+Binary frames have the layout of `ionet.api.stream.wire`.
 """
 
 from __future__ import annotations
@@ -15,11 +14,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ionet.api.errors import ApiError, Code
+from ionet.api.stream.wire import HEADER, RECORD, SEQ_MOD
 
 DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
-HEADER = np.dtype([("seq", "<u4"), ("count", "<u2"), ("flags", "<u2")])
-RECORD = np.dtype([("t", "<f8"), ("imu", "<f4", (6,))])
-SEQ_MOD = 1 << 32
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
 # rows outside are dropped (`out_of_range`) rather than turned into non-finite poses.
 T_MAX, ACC_MAX, GYRO_MAX = 1e10, 1e3, 1e2
