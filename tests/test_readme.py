@@ -14,16 +14,15 @@ import json
 import os
 import re
 import shlex
-import socket
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
+
+from server_process import free_port, running
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -60,27 +59,10 @@ def checkout(tmp: Path, data: Path | None = None) -> Path:
 
 @pytest.fixture
 def port(tmp_path: Path) -> Iterator[int]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        free = int(s.getsockname()[1])
-    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--port", str(free)]
-    log = (tmp_path / "serve.log").open("wb")
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env(), stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            assert proc.poll() is None and time.monotonic() < deadline, "ionet serve did not start"
-            try:
-                if httpx.get(f"http://127.0.0.1:{free}/readyz", trust_env=False).is_success:
-                    break
-            except httpx.TransportError:
-                pass
-            time.sleep(0.2)
+    free = free_port()
+    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--port", str(free)]  # the default host
+    with running(cmd, tmp_path / "serve.log", f"http://127.0.0.1:{free}/readyz", env()):
         yield free
-    finally:
-        proc.terminate()
-        proc.wait(15)
-        log.close()
 
 
 def test_use_it_commands_run_as_written(data_root: Path, tmp_path: Path, port: int) -> None:

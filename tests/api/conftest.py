@@ -9,9 +9,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +23,8 @@ from websockets.exceptions import ConnectionClosed
 
 from ionet.core.synthetic import synthesize
 from ionet_client import StreamClient, connect
+from server_process import child_env, free_port, ionet_serve, running
 
-ROOT = Path(__file__).resolve().parents[2]
 # Small limits so that every limit is cheap to hit; a 20 ms deadline makes batches across
 # devices dependable on a loaded 2-core machine.
 SERVER_ENV = {
@@ -42,23 +39,6 @@ SERVER_ENV = {
     # Tests replay recordings much faster than real time; test_fairness runs the default.
     "IONET_STREAM_RATE": "0",
 }
-
-
-def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for child processes: the source tree first, as pytest's `pythonpath`."""
-    path = os.pathsep.join([str(ROOT / "service"), str(ROOT / "clients" / "python")])
-    old = os.environ.get("PYTHONPATH")
-    return {
-        **os.environ,
-        "PYTHONPATH": f"{path}{os.pathsep}{old}" if old else path,
-        **(extra or {}),
-    }
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -115,37 +95,11 @@ def serve(
     """`ionet serve ARGS` on `port` (default a free one) until `ready` answers 200; stopped
     with SIGTERM."""
     port = port or free_port()
-    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", "127.0.0.1", "--port", str(port)]
-    with log.open("wb") as fh:
-        proc = subprocess.Popen(
-            [*cmd, *args],
-            cwd=ROOT,
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-            env=child_env({**SERVER_ENV, **(env or {})}),
-        )
-    srv = Server(f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}", log, proc.pid)
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            assert proc.poll() is None, f"ionet serve exited:\n{log.read_text()}"
-            assert time.monotonic() < deadline, f"not ready after 90 s:\n{log.read_text()}"
-            try:
-                if srv.get(ready).status_code == 200:
-                    break
-                if ready == "/readyz" and srv.get("/healthz").status_code != 200:
-                    raise AssertionError(f"ionet serve failed to start:\n{log.read_text()}")
-            except httpx.TransportError:
-                pass
-            time.sleep(0.2)
+    http = f"http://127.0.0.1:{port}"
+    env = child_env({**SERVER_ENV, **(env or {})})
+    with running(ionet_serve(port, *args), log, http + ready, env) as proc:
+        srv = Server(http, f"ws://127.0.0.1:{port}", log, proc.pid)
         yield srv
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
     # uvicorn re-raises SIGTERM after its graceful shutdown, hence -15 rather than 0.
     allowed = (0, -15, -signal.SIGKILL) if srv.killed else (0, -15)
     assert proc.returncode in allowed, f"ionet serve exited {proc.returncode}"

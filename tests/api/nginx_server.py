@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from conftest import ROOT, free_port
+from server_process import ROOT, free_port
 
 CONF = ROOT / "deploy" / "nginx" / "ionet.conf"
 

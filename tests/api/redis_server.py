@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import redis
 
-from conftest import free_port
+from server_process import free_port
 
 
 @contextlib.contextmanager

@@ -17,9 +17,10 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
-from conftest import ROOT, Server, child_env, closing, serve, walk
+from conftest import Server, closing, serve, walk
 from ionet.api.auth import Scope, issue
 from ionet_client import connect
+from server_process import ROOT, child_env
 
 SECRET = "test-secret-of-at-least-thirty-two-characters"
 ORIGIN = "https://phone.example"

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 from websockets.sync.server import ServerConnection, serve
 
-from conftest import ROOT, Server, child_env, walk
+from conftest import Server, walk
+from server_process import ROOT, child_env
 
 BOOT_NS = 734_112_345_678_901  # about 8.5 days of uptime
 KNOWN = {"android.sensor.accelerometer", "android.sensor.gyroscope"}

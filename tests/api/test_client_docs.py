@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from conftest import ROOT, Server, child_env
+from conftest import Server
+from server_process import ROOT, child_env
 
 DOC = ROOT / "docs" / "client.md"
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import Server, free_port, serve, walk
+from conftest import Server, serve, walk
 from ionet_client import (
     AsyncRestClient,
     Backoff,
@@ -21,6 +21,7 @@ from ionet_client import (
     connect,
     connect_sync,
 )
+from server_process import free_port
 
 FAST = Backoff(initial=0.05, factor=1.0, attempts=2)
 

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, Server, child_env, walk
+from conftest import Server, walk
+from server_process import ROOT, child_env
 
 
 @pytest.mark.parametrize("binary", [False, True], ids=["json", "binary"])

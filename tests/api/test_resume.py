@@ -17,8 +17,9 @@ from phone import Phone, assert_equals_rest
 from redis_server import redis_server
 from websockets.exceptions import ConnectionClosed
 
-from conftest import Server, free_port, serve, stream, walk
+from conftest import Server, serve, stream, walk
 from ionet_client import ResumingStream, StreamClosed, connect
+from server_process import free_port
 
 ROWS = walk("handheld", 12.0, seed=21)  # 1201 samples: 120 strides
 ATTACHMENT = "handheld"

@@ -12,15 +12,15 @@ import shutil
 import ssl
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
 
-from conftest import ROOT, SERVER_ENV, child_env, free_port, walk
+from conftest import SERVER_ENV, walk
 from ionet_client import connect
+from server_process import child_env, free_port, ionet_serve, running
 
 pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="no openssl CLI")
 
@@ -41,29 +41,12 @@ def tls_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, 
     tmp = tmp_path_factory.mktemp("tls")
     cert, key = self_signed(tmp)
     port = free_port()
-    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
-           "--ssl-certfile", str(cert), "--ssl-keyfile", str(key)]  # fmt: skip
+    cmd = ionet_serve(port, "--ssl-certfile", str(cert), "--ssl-keyfile", str(key))
     log = tmp / "ionet.log"
-    with log.open("wb") as fh:
-        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT,
-                                env=child_env(SERVER_ENV))  # fmt: skip
     base = f"127.0.0.1:{port}"
     trust = ssl.create_default_context(cafile=str(cert))
-    try:
-        deadline = time.monotonic() + 90
-        while True:
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() < deadline, log.read_text()
-            try:
-                if httpx.get(f"https://{base}/readyz", verify=trust, trust_env=False).is_success:
-                    break
-            except httpx.TransportError:
-                pass
-            time.sleep(0.2)
+    with running(cmd, log, f"https://{base}/readyz", child_env(SERVER_ENV), verify=trust):
         yield base, cert
-    finally:
-        proc.terminate()
-        proc.wait(15)
     assert "Traceback" not in log.read_text(), log.read_text()
 
 

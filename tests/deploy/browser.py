@@ -17,7 +17,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from ionet_stack import free_port
+
+from server_process import free_port
 
 BROWSER = next(
     (p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None

@@ -1,6 +1,6 @@
 """Real processes for the deploy tests: `ionet serve`, the `prometheus` binary, IMU streamers.
 
-Everything listens on 127.0.0.1 only, and every wait is bounded in time.
+Everything listens on 127.0.0.1 only, and every wait is bounded in time (tests/server_process.py).
 """
 
 from __future__ import annotations
@@ -8,10 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import os
-import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -22,97 +19,22 @@ import httpx
 import numpy as np
 
 from ionet.api.stream.wire import encode
+from server_process import HOST, ROOT, child_env, free_port, ionet_serve, running, tail
 
-ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
 DASHBOARD = DEPLOY / "grafana" / "dashboards" / "ionet.json"
-HOST = "127.0.0.1"
 RATE_HZ = 100
 FRAME = 10  # samples per frame: one frame every 0.1 s, one stride each
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((HOST, 0))
-        return int(s.getsockname()[1])
-
-
-def _tail(path: Path, n: int = 4000) -> str:
-    try:
-        return path.read_text(errors="replace")[-n:]
-    except OSError:
-        return "<no log>"
-
-
-@dataclass
-class Proc:
-    """A child process with its log file; `stop` ends it (SIGTERM, then SIGKILL)."""
-
-    name: str
-    popen: subprocess.Popen[bytes]
-    log: Path
-
-    def check_alive(self) -> None:
-        if self.popen.poll() is not None:
-            raise RuntimeError(
-                f"{self.name} exited with {self.popen.returncode}:\n{_tail(self.log)}"
-            )
-
-    def stop(self, timeout: float = 15.0) -> None:
-        if self.popen.poll() is None:
-            self.popen.terminate()
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(5)
-
-
-def spawn(name: str, cmd: list[str], log: Path, env: dict[str, str] | None = None) -> Proc:
-    fh = log.open("wb")
-    try:
-        popen = subprocess.Popen(
-            cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT,
-            env={**os.environ, **(env or {})},
-        )  # fmt: skip
-    finally:
-        fh.close()
-    return Proc(name, popen, log)
-
-
-def wait_http_ok(proc: Proc, url: str, timeout: float) -> None:
-    """Poll `url` until it answers 200, the process dies, or `timeout` passes."""
-    deadline = time.monotonic() + timeout
-    last = "no answer"
-    while time.monotonic() < deadline:
-        proc.check_alive()
-        try:
-            r = httpx.get(url, timeout=2.0, trust_env=False)
-            if r.status_code == 200:
-                return
-            last = f"HTTP {r.status_code}: {r.text[:200]}"
-            if '"failed"' in r.text:  # the service gave up (e.g. models failed to load)
-                break
-        except httpx.HTTPError as err:
-            last = repr(err)
-        time.sleep(0.2)
-    raise RuntimeError(f"{proc.name}: {url} not OK ({last}):\n{_tail(proc.log)}")
 
 
 @contextlib.contextmanager
 def ionet_server(tmp: Path, env: dict[str, str] | None = None) -> Iterator[str]:
     """`ionet serve` on a free loopback port; yields its base URL once /readyz is OK."""
     port = free_port()
-    cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", HOST, "--port", str(port)]
-    proc = spawn(
-        "ionet serve", cmd, tmp / "ionet.log", {"IONET_LOG_LEVEL": "warning", **(env or {})}
-    )
     base = f"http://{HOST}:{port}"
-    try:
-        wait_http_ok(proc, f"{base}/readyz", timeout=90)
+    env = child_env({"IONET_LOG_LEVEL": "warning", **(env or {})})
+    with running(ionet_serve(port), tmp / "ionet.log", f"{base}/readyz", env):
         yield base
-    finally:
-        proc.stop()
 
 
 @contextlib.contextmanager
@@ -143,19 +65,16 @@ def prometheus_server(
         f"--web.listen-address={HOST}:{port}", "--storage.tsdb.retention.time=1h",
         "--log.level=warn",
     ]  # fmt: skip
-    proc = spawn("prometheus", cmd, tmp / "prometheus.log")
-    prom = Prometheus(f"http://{HOST}:{port}", proc)
-    try:
-        wait_http_ok(proc, f"{prom.base}/-/ready", timeout=60)
-        yield prom
-    finally:
-        proc.stop()
+    base, log = f"http://{HOST}:{port}", tmp / "prometheus.log"
+    with running(cmd, log, f"{base}/-/ready", timeout=60) as proc:
+        yield Prometheus(base, proc, log)
 
 
 @dataclass
 class Prometheus:
     base: str
-    proc: Proc
+    proc: subprocess.Popen[bytes]
+    log: Path
 
     def query(self, expr: str, at: float | None = None) -> list[dict]:
         """Instant query; the result vector (raises on a PromQL or HTTP error)."""
@@ -175,7 +94,8 @@ class Prometheus:
         """Poll until `expr` has a result, at most `timeout` seconds."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            self.proc.check_alive()
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"prometheus exited {self.proc.returncode}:\n{tail(self.log)}")
             result = self.query(expr)
             if result:
                 return result

@@ -9,7 +9,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import httpx
@@ -17,6 +16,7 @@ import numpy as np
 import pytest
 
 from ionet.core.synthetic import synthesize
+from server_process import free_port, running
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.packaging
@@ -65,14 +65,6 @@ def fresh_venv(where: Path, *requirements: str) -> Path:
     return bin_dir
 
 
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     tmp = tmp_path_factory.mktemp("wheel")
@@ -99,27 +91,10 @@ def test_wheel_ships_every_file_of_models(installed: Path) -> None:
 
 def test_installed_serve_answers_readyz_and_rest(installed: Path, tmp_path: Path) -> None:
     port = free_port()
-    log = tmp_path / "serve.log"
-    with log.open("wb") as fh:
-        proc = subprocess.Popen(
-            [installed / "ionet", "serve", "--host", "127.0.0.1", "--port", str(port)],
-            cwd=tmp_path,
-            env={**clean_env(), "IONET_LOG_LEVEL": "warning"},
-            stdout=fh,
-            stderr=subprocess.STDOUT,
-        )
+    cmd = [str(installed / "ionet"), "serve", "--host", "127.0.0.1", "--port", str(port)]
     base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            assert proc.poll() is None, log.read_text()
-            assert time.monotonic() < deadline, f"not ready after 120 s:\n{log.read_text()}"
-            try:
-                if httpx.get(base + "/readyz", timeout=5, trust_env=False).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            time.sleep(0.5)
+    env = {**clean_env(), "IONET_LOG_LEVEL": "warning"}
+    with running(cmd, tmp_path / "serve.log", base + "/readyz", env, tmp_path, timeout=120):
         rec = synthesize("handheld", duration_s=10.0, seed=3)
         samples = np.column_stack([rec.t, rec.imu]).tolist()
         r = httpx.post(
@@ -134,9 +109,6 @@ def test_installed_serve_answers_readyz_and_rest(installed: Path, tmp_path: Path
         page = httpx.get(base + "/", timeout=5, trust_env=False)
         assert page.status_code == 200 and "ionet phone page" in page.text
         assert httpx.get(base + "/app.js", timeout=5, trust_env=False).status_code == 200
-    finally:
-        proc.terminate()
-        proc.wait(timeout=30)
 
 
 def test_installed_cli_explains_what_the_runtime_leaves_out(
