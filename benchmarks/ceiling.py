@@ -13,8 +13,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from benchmarks.progress import log
+
+if TYPE_CHECKING:
+    from ionet.api.settings import Settings
 
 STRIDES_PER_S = 10.0
 
@@ -82,6 +88,23 @@ def measure(
         cls = _rate(lambda: clf.predict_proba(one), 1, seconds / 2)
     own = {n: reg.model(n).precision for n in names}
     return Ceiling(reg.precision, intra_threads, batch, wps, wps1, own, cls)
+
+
+def at_service_settings(sources: list[tuple[str, np.ndarray]], settings: Settings) -> Ceiling:
+    """The ceiling at the service's own models, precision, threads and batch size (its
+    `Settings`), each figure logged: measured before a load benchmark starts its server."""
+    from benchmarks.data import sample_windows
+
+    log("measuring the inference-only ceiling (no server running)")
+    ceiling = measure(
+        sample_windows(sources), settings.models, settings.precision,
+        settings.intra_threads, settings.batch_size,
+    )  # fmt: skip
+    for m, w in ceiling.model_wps.items():
+        log(f"  {m}: {w:.0f} windows/s at batch {ceiling.batch} = {w / 10:.0f} devices")
+    if ceiling.classifier_wps:
+        log(f"  classifier: {ceiling.classifier_wps:.0f} windows/s at batch 1")
+    return ceiling
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -65,3 +65,8 @@ def sample_windows(sources: list[tuple[str, np.ndarray]], count: int = 256) -> n
         idx = np.linspace(len(wins) // 4, len(wins) - 1, per).astype(int)
         picks.append(wins[idx])
     return np.ascontiguousarray(np.concatenate(picks)[:count], dtype=np.float32)
+
+
+def save_sources(sources: list[tuple[str, np.ndarray]], path: Path) -> None:
+    """The streams as one .npz, as `benchmarks.loadgen` reads them (in key order)."""
+    np.savez(path, **{f"s{i:03d}": imu for i, (_, imu) in enumerate(sources)})

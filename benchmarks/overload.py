@@ -27,9 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import stream_load as sl
-from benchmarks.data import load_sources
+from benchmarks.data import load_sources, save_sources
 from benchmarks.procstat import rss_bytes
+from benchmarks.progress import log
+from benchmarks.server import start_server, wait_idle
+from benchmarks.server_metrics import scrape
+from benchmarks.step import Step, run_step
+from benchmarks.stream_load import parse_args
+from ionet.api.stream import wire
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("capacity", "flood", "attack")
@@ -37,14 +42,15 @@ SCENARIOS = ("capacity", "flood", "attack")
 
 def hostile_frames() -> dict[str, bytes]:
     """The two frames of the attack scenario, as binary stream frames."""
-    from ionet_client.wire import binary_frame
-
     still = [0.0, 0.0, 9.81, 0.0, 0.0, 0.0]
     sparse = np.array([[k * 0.24, *still] for k in range(1000)])
-    n = ((1 << 20) - 8) // 32  # records that fill a 1 MiB frame
+    n = ((1 << 20) - wire.HEADER.itemsize) // wire.RECORD.itemsize  # records that fill 1 MiB
     # 20 Hz, the sparsest input still bridged: the most grid samples a frame can make.
     dense = np.array([[k * 0.05, *still] for k in range(n)])
-    return {"amplify": binary_frame(0, sparse), "mib": binary_frame(0, dense)}
+    return {
+        "amplify": wire.encode(0, sparse[:, 0], sparse[:, 1:]),
+        "mib": wire.encode(0, dense[:, 0], dense[:, 1:]),
+    }
 
 
 def scenario(name: str, capacity: int, offered: int | None) -> dict:
@@ -86,7 +92,7 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def verdict(name: str, bars: dict, step: sl.Step, rss_after: float, capacity: int) -> bool:
+def verdict(name: str, bars: dict, step: Step, rss_after: float, capacity: int) -> bool:
     ok = step.p99_ms <= bars["p99_ms"] and step.rate_min >= 9.5 and step.closed == 0
     if name == "capacity":
         refused = sum(step.refused.values())
@@ -106,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
     p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
     args = p.parse_args(argv)
-    base = sl.parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure)])
+    base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure)])
     base.data, base.no_ceiling = args.data, True
     out = args.out or ROOT / "out" / "benchmarks" / time.strftime("overload-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
@@ -114,29 +120,29 @@ def main(argv: list[str] | None = None) -> int:
     try:
         kind, sources = load_sources(args.data)
         npz = work / "sources.npz"
-        np.savez(npz, **{f"s{i:03d}": imu for i, (_, imu) in enumerate(sources)})
-        sl.log(f"{kind} data: {len(sources)} recordings")
+        save_sources(sources, npz)
+        log(f"{kind} data: {len(sources)} recordings")
         rows = []
-        with sl.start_server(base, out) as server:
-            capacity = int(sl.scrape(server.base)[("ionet_capacity_sessions", ())])
+        with start_server(base, out) as server:
+            capacity = int(scrape(server.base)[("ionet_capacity_sessions", ())])
             for name in args.only.split(","):
                 bars = scenario(name, capacity, args.offered)
                 base.p99_ms = bars["p99_ms"]
-                sl.log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
-                step = sl.run_step(base, server, npz, len(sources), bars["devices"], work,
-                                   None, extra=bars["extra"], attacks=bars["attacks"])  # fmt: skip
-                sl.wait_idle(server.base)
+                log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
+                step = run_step(base, server, npz, len(sources), bars["devices"], work,
+                                None, extra=bars["extra"], attacks=bars["attacks"])  # fmt: skip
+                wait_idle(server.base)
                 time.sleep(2.0)
                 rss_after = rss_bytes(server.pid) / 2**20 if server.pid else float("nan")
                 passed = verdict(name, bars, step, rss_after, capacity)
-                sl.log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
+                log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
                 rows.append({"name": name, "step": asdict(step), "rss_after_mb": rss_after,
                              "passed": passed})  # fmt: skip
         report = markdown(rows)
         (out / "results.md").write_text(report)
         (out / "results.json").write_text(json.dumps(rows, indent=2))
         print(report)
-        sl.log(f"results in {out}")
+        log(f"results in {out}")
         return 0 if all(r["passed"] for r in rows) else 1
     finally:
         shutil.rmtree(work, ignore_errors=True)

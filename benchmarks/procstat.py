@@ -81,6 +81,14 @@ def machine_busy() -> tuple[float, float]:
     return float(total - idle), float(total)
 
 
+def background_cpu(seconds: float = 3.0) -> float:
+    """Percent of one core busy machine-wide while this benchmark is not running anything."""
+    busy0, total0 = machine_busy()
+    time.sleep(seconds)
+    busy1, total1 = machine_busy()
+    return 100.0 * (os.cpu_count() or 1) * (busy1 - busy0) / max(total1 - total0, 1e-9)
+
+
 @dataclass
 class Sample:
     at: float

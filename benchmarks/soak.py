@@ -22,7 +22,6 @@ import argparse
 import asyncio
 import contextlib
 import json
-import os
 import re
 import shutil
 import signal
@@ -33,11 +32,11 @@ from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import httpx
 import numpy as np
 
 from benchmarks.procstat import rss_bytes
-from benchmarks.stream_load import HOST, ROOT, free_port, log
+from benchmarks.progress import log
+from benchmarks.server import HOST, ROOT, free_port, spawn, wait_ready
 from ionet_client import ResumingStream
 
 NGINX_CONF = ROOT / "deploy" / "nginx" / "ionet.conf"
@@ -54,21 +53,9 @@ class Replica:
     growth_mb: list[float] = field(default_factory=list)  # one per lifetime
 
     def start(self) -> None:
-        cmd = [sys.executable, "-m", "ionet.cli", "serve", "--host", HOST, "--port", str(self.port)]
-        with self.log_path.open("ab") as fh:
-            self.popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, cwd=ROOT,
-                                          env={**os.environ, **self.env})  # fmt: skip
-        deadline = time.monotonic() + 120
-        while True:
-            if self.popen.poll() is not None:
-                raise RuntimeError(f"replica :{self.port} exited; see {self.log_path}")
-            with contextlib.suppress(httpx.HTTPError):
-                url = f"http://{HOST}:{self.port}/readyz"
-                if httpx.get(url, timeout=2, trust_env=False).status_code == 200:
-                    break
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"replica :{self.port} not ready in 120 s")
-            time.sleep(0.25)
+        """On its port again; one log across its lifetimes."""
+        self.popen = spawn(self.port, self.log_path, self.env, append=True)
+        wait_ready(self.popen, f"http://{HOST}:{self.port}", self.log_path)
         self.started, self.rss = time.monotonic(), []
 
     def stop(self) -> None:

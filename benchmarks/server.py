@@ -1,0 +1,138 @@
+"""`ionet serve` as the benchmarks run it: a subprocess on a free loopback port, waited for
+until /readyz answers 200, with the service settings a benchmark's options ask for.
+
+(The test suite has its own helper, tests/server_process.py: the benchmarks are run from the
+repository root as a package, the tests from pytest's path, and neither imports the other.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+
+from benchmarks.progress import log
+from benchmarks.server_metrics import scrape
+
+ROOT = Path(__file__).resolve().parents[1]
+HOST = "127.0.0.1"
+READY_S = 120.0  # loading and warming every model at every batch size
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind((HOST, 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Server:
+    base: str
+    pid: int | None
+    popen: subprocess.Popen[bytes] | None = None
+
+
+def server_env(args: argparse.Namespace) -> dict[str, str]:
+    env = {"IONET_MAX_SESSIONS_PER_CLIENT": "100000"}  # every simulated phone is 127.0.0.1
+    for opt, var in (("precision", "IONET_PRECISION"), ("batch_size", "IONET_BATCH_SIZE"),
+                     ("deadline_ms", "IONET_BATCH_DEADLINE_MS"),
+                     ("intra_threads", "IONET_INTRA_THREADS")):  # fmt: skip
+        value = getattr(args, opt)
+        if value is not None:
+            env[var] = str(value)
+    if args.models:
+        env["IONET_MODELS"] = str(Path(args.models).resolve())
+    return env
+
+
+def effective_settings(env: dict[str, str]):
+    """The service's Settings as the subprocess will see them."""
+    from ionet.api.settings import Settings
+
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        return Settings()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def spawn(
+    port: int,
+    log_path: Path,
+    env: dict[str, str],
+    prefix: list[str] | None = None,
+    append: bool = False,
+) -> subprocess.Popen[bytes]:
+    """`ionet serve` on HOST:`port` (run by `prefix`, e.g. a profiler, instead of this
+    interpreter), its output in `log_path`, `env` over this process's."""
+    cmd = [*(prefix or [sys.executable]), "-m", "ionet.cli", "serve", "--host", HOST,
+           "--port", str(port)]  # fmt: skip
+    with log_path.open("ab" if append else "wb") as fh:
+        return subprocess.Popen(
+            cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT,
+            env={**os.environ, **env},
+        )  # fmt: skip
+
+
+def wait_ready(popen: subprocess.Popen[bytes], base: str, log_path: Path) -> None:
+    """Until `base`/readyz answers 200; raises if the server exits, fails or takes READY_S."""
+    deadline = time.monotonic() + READY_S
+    while True:
+        if popen.poll() is not None:
+            raise RuntimeError(f"ionet serve exited ({popen.returncode}); see {log_path}")
+        with contextlib.suppress(httpx.HTTPError):
+            r = httpx.get(f"{base}/readyz", timeout=2, trust_env=False)
+            if r.status_code == 200:
+                return
+            if '"failed"' in r.text:
+                raise RuntimeError(f"ionet serve failed to start: {r.text}; see {log_path}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"ionet serve not ready after {READY_S:.0f} s; see {log_path}")
+        time.sleep(0.25)
+
+
+@contextlib.contextmanager
+def start_server(
+    args: argparse.Namespace, out: Path, prefix: list[str] | None = None, tag: str = "server"
+) -> Iterator[Server]:
+    port = free_port()
+    log_path = out / f"{tag}.log"
+    popen = spawn(port, log_path, {**server_env(args), "IONET_LOG_LEVEL": "warning"}, prefix)
+    base = f"http://{HOST}:{port}"
+    try:
+        wait_ready(popen, base, log_path)
+        log(f"{tag}: ionet serve pid {popen.pid} ready at {base}")
+        yield Server(base, popen.pid, popen)
+    finally:
+        if popen.poll() is None:
+            popen.send_signal(signal.SIGINT)  # graceful: lets cProfile write its output
+            try:
+                popen.wait(30)
+            except subprocess.TimeoutExpired:
+                popen.kill()
+                popen.wait(10)
+
+
+def wait_idle(base: str, timeout: float = 60.0) -> None:
+    """Until the previous step's sessions are gone (ionet_sessions == 0)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if scrape(base).get(("ionet_sessions", ()), 1.0) == 0.0:
+            return
+        time.sleep(0.5)
+    log(f"warning: sessions still open after {timeout:.0f} s")
