@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import SERVER_ENV, Server, closing, walk
+from ionet.api.stream.wire import HEADER, MAX_RECORDS
 from ionet_client import connect
 from ionet_client.wire import json_frame
 
@@ -82,7 +83,7 @@ def test_rest_deep_or_huge_json_is_bad_json(server: Server, body: str) -> None:
 
 
 def test_binary_count_is_checked_before_counting(server: Server) -> None:
-    lying = np.array([(7, 65535, 0)], dtype=[("s", "<u4"), ("c", "<u2"), ("f", "<u2")]).tobytes()
+    lying = np.array([(7, MAX_RECORDS, 0)], dtype=HEADER).tobytes()
     before = server.metric("ionet_samples_total")
     msgs = asyncio.run(session(server, "liar", lying))
     assert [m["code"] for m in msgs if m["type"] == "error"] == ["bad_frame"]
