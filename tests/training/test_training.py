@@ -177,3 +177,18 @@ def test_load_tracks_splits_by_the_split_file(data_root: Path) -> None:
     dur = {s: sum(t.t[-1] - t.t[0] for t in tr) for s, tr in parts.items()}
     assert dur["train"] > 2.5 * dur["val"] and dur["val"] > 0.8 * dur["test"] > 0
     assert parts["train"][0].t[-1] < parts["val"][0].t[0] < parts["test"][0].t[0]
+
+
+def test_train_options_default_to_the_config() -> None:
+    from dataclasses import fields
+
+    from ionet.cli import build_parser
+    from ionet.training.command import CONFIG_OPTIONS
+
+    args = build_parser(["train"]).parse_args(["train", "--out", "x"])
+    default = TrainConfig()
+    assert set(CONFIG_OPTIONS) <= {f.name for f in fields(TrainConfig)}
+    assert {k: getattr(args, k) for k in CONFIG_OPTIONS} == {
+        k: getattr(default, k) for k in CONFIG_OPTIONS
+    }
+    assert tuple(args.sources.split(",")) == default.sources

@@ -12,6 +12,15 @@ from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS
 from ionet.training.data import JOINT, LABEL_KINDS, SOURCES
 from ionet.training.model import NETWORKS
+from ionet.training.train import TrainConfig
+
+D = TrainConfig()  # the options' defaults are the config's: one source
+# The options that are TrainConfig fields of the same name.
+CONFIG_OPTIONS = (
+    "attachment", "frame", "heading", "labels", "augment", "offset", "network", "epochs",
+    "patience", "max_minutes", "batch", "train_stride", "lr", "kappa", "dropout",
+    "weight_decay", "seed", "threads",
+)  # fmt: skip
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,79 +39,79 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--attachment",
         choices=[*ATTACHMENTS, JOINT],
-        default="handheld",
+        default=D.attachment,
         help="whose recordings to train on; joint: all of them (default %(default)s)",
     )
     p.add_argument(
         "--sources",
-        default=",".join(SOURCES),
+        default=",".join(D.sources),
         help=f"comma-separated datasets to use, of {SOURCES}",
     )
     p.add_argument(
-        "--frame", choices=FRAMES, default="gravity", help="input frame (default %(default)s)"
+        "--frame", choices=FRAMES, default=D.frame, help="input frame (default %(default)s)"
     )
     p.add_argument(
         "--heading",
         choices=HEADINGS,
-        default="gyro",
+        default=D.heading,
         help="heading formulation of the labels (default %(default)s)",
     )
     p.add_argument(
         "--labels",
         choices=LABEL_KINDS,
-        default="smoothed",
+        default=D.labels,
         help="ground-truth labels (default %(default)s)",
     )
     p.add_argument(
         "--augment",
-        default="none",
+        default=D.augment,
         help="comma-separated of rotation,bias,scale,jitter; 'all' or 'none'",
     )
     p.add_argument(
         "--offset",
         type=int,
-        default=0,
+        default=D.offset,
         help="label stride ends this many samples before the window end (0: last)",
     )
     p.add_argument(
         "--network",
         choices=NETWORKS,
-        default="ionet",
+        default=D.network,
         help="ionet: the paper's Bi-LSTM over 200 samples; stride: over 20 stride embeddings",
     )
-    p.add_argument("--epochs", type=int, default=20, help="most epochs (default %(default)s)")
+    p.add_argument("--epochs", type=int, default=D.epochs, help="most epochs (default %(default)s)")
     p.add_argument(
         "--patience",
         type=int,
-        default=4,
+        default=D.patience,
         help="stop after this many epochs without a better val loss (default %(default)s)",
     )
-    p.add_argument("--max-minutes", type=float, default=30.0, help="stop after this long")
-    p.add_argument("--batch", type=int, default=128, help="windows per step (default %(default)s)")
+    p.add_argument("--max-minutes", type=float, default=D.max_minutes, help="stop after this long")
+    p.add_argument("--batch", type=int, default=D.batch, help="windows per step (%(default)s)")
     p.add_argument(
         "--train-stride",
         type=int,
-        default=30,
+        default=D.train_stride,
         help="samples between training windows per epoch (random phase)",
     )
     p.add_argument(
-        "--lr", type=float, default=1.5e-3, help="Adam learning rate (default %(default)s)"
+        "--lr", type=float, default=D.lr, help="Adam learning rate (default %(default)s)"
     )
     p.add_argument(
         "--kappa",
         type=float,
-        default=1.0,
+        default=D.kappa,
         help="weight of the heading term in the loss (default %(default)s)",
     )
-    p.add_argument("--dropout", type=float, default=0.25, help="LSTM dropout (default %(default)s)")
+    p.add_argument("--dropout", type=float, default=D.dropout, help="LSTM dropout (%(default)s)")
     p.add_argument(
         "--weight-decay",
         type=float,
-        default=0.0,
+        default=D.weight_decay,
         help="AdamW's decoupled weight decay (default %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--seed", type=int, default=D.seed, help="random seed (default %(default)s)")
+    p.add_argument("--threads", type=int, default=D.threads, help="torch CPU threads")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bar (logs only)")
     p.set_defaults(run=run)
 
@@ -122,29 +131,9 @@ def run(args: argparse.Namespace) -> int:
             args.out,
         )
         return 0
-    from ionet.training.train import TrainConfig, fit
+    from ionet.training.train import fit
 
-    cfg = TrainConfig(
-        attachment=args.attachment,
-        sources=sources,
-        frame=args.frame,
-        heading=args.heading,
-        labels=args.labels,
-        augment=args.augment,
-        offset=args.offset,
-        network=args.network,
-        epochs=args.epochs,
-        patience=args.patience,
-        max_minutes=args.max_minutes,
-        batch=args.batch,
-        train_stride=args.train_stride,
-        lr=args.lr,
-        kappa=args.kappa,
-        dropout=args.dropout,
-        weight_decay=args.weight_decay,
-        seed=args.seed,
-        threads=args.threads,
-    )
+    cfg = TrainConfig(sources=sources, **{k: getattr(args, k) for k in CONFIG_OPTIONS})
     summary = fit(cfg, args.data, args.out, progress=not args.no_progress)
     val = summary["val"]
     logging.info(
