@@ -79,7 +79,7 @@ def test_exported_stride_model_serves_like_torch_and_is_batch_invariant(windows,
     net = build_network("stride").eval()
     model = InGraph(net, SPEC).eval()
     path = tmp_path / "m.fp32.onnx"
-    export_odometry(model, path)
+    export_odometry(model, path, 200, 6)
     assert parity(model, path, windows) < 1e-5
     # Through the registry, as the service runs it: raw windows in, (dl, dpsi) out.
     run = tmp_path / "run"

@@ -158,7 +158,7 @@ def test_onnx_export_matches_torch_and_int8_has_a_quantized_lstm(smoke_run, tmp_
     out, _summary = smoke_run
     net, _ = load_checkpoint(out)
     fp32, int8 = tmp_path / "m.fp32.onnx", tmp_path / "m.int8.onnx"
-    export_odometry(net, fp32)
+    export_odometry(net, fp32, 200, 6)
     x = np.random.default_rng(0).normal(size=(5, 200, 6)).astype(np.float32)
     assert parity(net, fp32, x) < 1e-5
     assert parity(net, fp32, x[:1]) < 1e-5  # dynamic batch axis

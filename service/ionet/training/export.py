@@ -26,7 +26,7 @@ OPSET = 17
 QUANTIZED_LSTM = "DynamicQuantizeLSTM"
 
 
-def export_odometry(net: torch.nn.Module, path: Path, window: int = 200, channels: int = 6) -> None:
+def export_odometry(net: torch.nn.Module, path: Path, window: int, channels: int) -> None:
     """fp32 ONNX of `net` (an `IONet`, or one wrapped with its pre-processing by
     `training.graph.InGraph`) with input x [B, window, channels] and output y [B, 2]."""
     net = net.eval()

@@ -135,6 +135,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
+def input_dims(entry: dict[str, Any]) -> list[int | None]:
+    """The ONNX input shape an entry's manifest states, batch dynamic."""
+    return [None, *entry["input"]["shape"][1:]]
+
+
 def export_run(run_dir: Path, name: str, out: Path) -> tuple[dict[str, Any], Any]:
     """Export one run's fp32 + int8 files; the manifest entry without metrics yet."""
     from ionet.training.export import export_odometry, parity, quantize_int8
@@ -156,7 +161,7 @@ def export_run(run_dir: Path, name: str, out: Path) -> tuple[dict[str, Any], Any
         "input": {
             **spec.to_dict(),
             "tensor": "x",
-            "shape": ["batch", spec.window, 6],
+            "shape": ["batch", spec.window, len(spec.feature_order)],
             "layout": "raw wire-convention samples on the 100 Hz grid (float32); "
             + (
                 "the graph applies the frame and normalisation (training.graph)"
@@ -260,7 +265,7 @@ def run(args: argparse.Namespace) -> int:
         # joint model per attachment too, so it can compete for each attachment's default.
         scored = list(ATTACHMENTS) if cfg["attachment"] == JOINT else [cfg["attachment"]]
         for precision in ("fp32", "int8"):
-            sess = open_session(out, entry["files"][precision], [None, 200, 6], [None, 2], 2)
+            sess = open_session(out, entry["files"][precision], input_dims(entry), [None, 2], 2)
             model = OdometryModel(entry, precision, sess)
             for split in splits:
                 parts = {}
@@ -330,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
     )[:64]
     invariance = {}
     for precision in ("fp32", "int8"):
-        sess = open_session(out, probe["files"][precision], [None, 200, 6], [None, 2], 1)
+        sess = open_session(out, probe["files"][precision], input_dims(probe), [None, 2], 1)
         model = OdometryModel(probe, precision, sess)
         invariance[precision] = {
             **batch_invariance(model.predict, mix),
