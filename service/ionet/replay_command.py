@@ -8,13 +8,14 @@ import re
 import sys
 import time
 from pathlib import Path
-from typing import TextIO
+from typing import TextIO, cast
 from urllib.parse import urlsplit
 
 import numpy as np
 
 from ionet.cli_errors import CommandError, read_recordings
 from ionet.core.recording import ATTACHMENTS
+from ionet.pose_csv import write_poses
 
 try:
     from ionet_client import End, IonetError, StreamRefused, connect
@@ -87,20 +88,8 @@ async def replay(
 ) -> End | None:
     """Stream rows [t, ax..gz] of one recording; write its poses; return the `end` summary."""
     client = await connect(url, device_id(name), attachment=attachment, binary=binary)
-    summary: list[End] = []
-
-    async def receive() -> None:
-        async for msg in client:
-            if msg["type"] == "pose":
-                out.write(f"{name},{msg['t']!r},{msg['x']!r},{msg['y']!r},{msg['psi']!r},"
-                          f"{msg['attachment']}\n")  # fmt: skip
-            elif msg["type"] == "end":
-                summary.append(msg)
-            elif msg["type"] in ("error", "dropped"):
-                print(f"{name}: {msg}", file=sys.stderr)
-
     async with client:
-        reader = asyncio.create_task(receive())
+        reader = asyncio.create_task(write_poses(client, out, name, prefix=f"{name},"))
         start, t0 = time.monotonic(), float(samples[0, 0])
         for lo in range(0, len(samples), frame):
             chunk = samples[lo : lo + frame]
@@ -108,8 +97,8 @@ async def replay(
                 await asyncio.sleep(max(0.0, start + float(chunk[-1, 0]) - t0 - time.monotonic()))
             await client.send(chunk)
         await client.end()
-        await reader
-    return summary[0] if summary else None
+        end = await reader
+    return cast(End | None, end)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -19,6 +19,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from ionet.bridge.sensorserver import CLOSES, EventError, Merger, sensors_url
+from ionet.pose_csv import write_poses
 from ionet_client import connect
 
 FRAME = 10  # rows per frame: one stride
@@ -55,21 +56,9 @@ async def bridge(
 ) -> dict[str, object]:
     """Forward until the phone closes; returns the service's `end` summary."""
     merger, pending, seen, warned = Merger(), np.zeros((0, 7)), 0, False
-    summary: dict[str, object] = {}
     client = await connect(url, device_id, attachment=attachment)
-
-    async def receive() -> None:
-        async for msg in client:
-            if msg["type"] == "pose":
-                out.write(f"{msg['t']!r},{msg['x']!r},{msg['y']!r},{msg['psi']!r},"
-                          f"{msg['attachment']}\n")  # fmt: skip
-            elif msg["type"] == "end":
-                summary.update(msg)
-            elif msg["type"] in ("error", "dropped"):
-                print(f"ionet bridge: {msg}", file=sys.stderr)
-
     async with client:
-        reader = asyncio.create_task(receive())
+        reader = asyncio.create_task(write_poses(client, out, "ionet bridge"))
         try:
             async with ws_connect(sensors_url(phone), max_size=None, proxy=None) as app:
                 with contextlib.suppress(ConnectionClosed):
@@ -97,8 +86,8 @@ async def bridge(
             if len(rest):
                 await client.send(rest)
             await client.end()
-            await asyncio.wait_for(reader, 60)
-    return summary
+            end = await asyncio.wait_for(reader, 60)
+    return dict(end or {})
 
 
 def run(args: argparse.Namespace) -> int:
