@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ionet.core.baselines import get_method, method_names, on_grid, pdr, pose_indices, sins, still
+from ionet.core.baselines.methods import Methods
 from ionet.core.baselines.pdr import (
     MIN_STEP_S,
     detect_steps,
@@ -19,7 +20,6 @@ from ionet.core.baselines.pdr import (
     weinberg_feature,
     weinberg_k,
 )
-from ionet.core.baselines.registry import Registry
 from ionet.core.baselines.sins import rodrigues
 from ionet.core.metrics import compare, score
 from ionet.core.readers import find_recordings, load_recording
@@ -59,7 +59,7 @@ def test_the_baselines_are_registered() -> None:
 
 
 def test_registering_is_one_line_by_function_or_by_lazy_path() -> None:
-    reg = Registry()
+    reg = Methods()
     reg.register("zero", still)
     reg.register("lazy", "ionet.core.baselines.sins:sins")
     assert reg.names() == ["lazy", "zero"]
@@ -67,7 +67,7 @@ def test_registering_is_one_line_by_function_or_by_lazy_path() -> None:
 
 
 def test_registry_rejects_bad_entries() -> None:
-    reg = Registry()
+    reg = Methods()
     reg.register("a", still)
     with pytest.raises(ValueError, match="already"):
         reg.register("a", pdr)

@@ -21,7 +21,9 @@ from ionet.core.tracker import TrackResult, track
 
 
 @dataclass
-class Job:
+class TrajectoryJob:
+    """A parsed `POST /v1/trajectory`: the recording's samples and how to track them."""
+
     t: np.ndarray
     x: np.ndarray
     attachment: str
@@ -52,7 +54,7 @@ def _code_for(err: ValidationError) -> Code:
     )
 
 
-def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
+def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> TrajectoryJob:
     """JSON (`TrajectoryRequest`) or CSV with header t,ax,ay,az,gx,gy,gz, its values within
     the stream's range (finite huge values would make every later pose non-finite). Rows
     holding NaN or infinity are dropped and counted by the tracker, as on a stream.
@@ -66,7 +68,7 @@ def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
     return job
 
 
-def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
+def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> TrajectoryJob:
     media = content_type.split(";")[0].strip().lower() or "application/json"
     try:
         if media == "application/json":
@@ -78,7 +80,7 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
                 raise ApiError(_code_for(err), f"{where}: {e['msg']}") from None
             rows = np.array(req.samples, dtype=np.float64).reshape(-1, 7)
             rec = samples_to_recording(rows, keep_nonfinite=True)
-            return Job(rec.t, rec.imu, req.attachment, req.initial.as_tuple())
+            return TrajectoryJob(rec.t, rec.imu, req.attachment, req.initial.as_tuple())
         if media == "text/csv":
             try:
                 text = body.decode()
@@ -91,7 +93,7 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
                 raise ApiError(Code.BAD_INITIAL, "x, y and psi must be numbers") from None
             if not np.isfinite([x, y, psi]).all():
                 raise ApiError(Code.BAD_INITIAL, "x, y and psi must be finite")
-            return Job(rec.t, rec.imu, query.get("attachment", "auto"), (x, y, psi))
+            return TrajectoryJob(rec.t, rec.imu, query.get("attachment", "auto"), (x, y, psi))
     except RecordingFormatError as err:
         raise ApiError(Code.BAD_SAMPLES, str(err)) from None
     raise ApiError(
@@ -99,7 +101,7 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Job:
     )
 
 
-def run(registry: ModelRegistry, job: Job) -> TrackResult:
+def run(registry: ModelRegistry, job: TrajectoryJob) -> TrackResult:
     """Poses for a whole recording (blocking: inference runs here)."""
     try:
         return track(registry, job.t, job.x, job.attachment, job.initial)

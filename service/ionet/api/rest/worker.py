@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ionet.api.errors import ApiError, Code
-from ionet.api.rest.trajectory import Job, parse_job, run
+from ionet.api.rest.trajectory import TrajectoryJob, parse_job, run
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import grid_samples
 
@@ -68,7 +68,7 @@ def compute(
     """`POST /v1/trajectory` from its body to its answer; `limit` bounds rows and grid samples."""
     assert _registry is not None, "init did not run"
     try:
-        job: Job = parse_job(body, content_type, query)
+        job: TrajectoryJob = parse_job(body, content_type, query)
         if len(job.t) > limit:
             raise ApiError(Code.TOO_LARGE, f"{len(job.t)} samples; the limit is {limit}")
         # What the tracker would cost, from the timestamps alone, before any window is cut.

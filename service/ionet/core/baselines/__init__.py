@@ -1,8 +1,8 @@
-"""The paper's baselines (Sec. 5) and the registry every evaluated method is looked up in."""
+"""The paper's baselines (Sec. 5) and the table every evaluated method is looked up in."""
 
 from ionet.core.baselines.base import Method, on_grid, pose_indices
+from ionet.core.baselines.methods import METHODS, get_method, method_names, register
 from ionet.core.baselines.pdr import pdr
-from ionet.core.baselines.registry import METHODS, get_method, method_names, register
 from ionet.core.baselines.sins import sins
 from ionet.core.baselines.still import still
 

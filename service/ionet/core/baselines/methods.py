@@ -14,7 +14,7 @@ import importlib
 from ionet.core.baselines.base import Method
 
 
-class Registry:
+class Methods:
     """Names to methods; entries given as "module:function" are imported when first asked for."""
 
     def __init__(self) -> None:
@@ -46,7 +46,7 @@ class Registry:
         return entry
 
 
-METHODS = Registry()
+METHODS = Methods()
 register = METHODS.register
 method_names = METHODS.names
 get_method = METHODS.get
