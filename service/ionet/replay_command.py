@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import os
 import re
 import sys
 import time
@@ -68,6 +69,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--frame", type=positive, default=10, help="samples per frame (default 10)")
     p.add_argument("--out", type=Path, help="CSV file for the poses (default: stdout)")
+    p.add_argument(
+        "--device-id",
+        help="stream every recording as this device, one after another (default: a device "
+        "per recording, named after it); a --token is for one device",
+    )
+    p.add_argument(
+        "--token",
+        default=os.environ.get("IONET_TOKEN") or None,
+        help="access token (`ionet token --device ID --scope stream`) for a service with "
+        "IONET_AUTH_SECRET set (default: $IONET_TOKEN)",
+    )
     p.set_defaults(run=run)
 
 
@@ -85,9 +97,14 @@ async def replay(
     frame: int = 10,
     realtime: bool = False,
     binary: bool = False,
+    device: str | None = None,
+    token: str | None = None,
 ) -> End | None:
-    """Stream rows [t, ax..gz] of one recording; write its poses; return the `end` summary."""
-    client = await connect(url, device_id(name), attachment=attachment, binary=binary)
+    """Stream rows [t, ax..gz] of one recording as `device` (default: named after it); write
+    its poses; return the `end` summary."""
+    client = await connect(
+        url, device or device_id(name), attachment=attachment, binary=binary, token=token
+    )
     async with client:
         reader = asyncio.create_task(write_poses(client, out, name, prefix=f"{name},"))
         start, t0 = time.monotonic(), float(samples[0, 0])
@@ -101,6 +118,15 @@ async def replay(
     return cast(End | None, end)
 
 
+def _hint(err: StreamRefused) -> str:
+    """What to do about a refused token."""
+    if err.code in ("no_token", "bad_token", "token_expired"):
+        return " (give --token or set IONET_TOKEN: `ionet token --device ID --scope stream`)"
+    if err.code == "wrong_device":
+        return " (a token is for one device: give its id as --device-id)"
+    return ""
+
+
 def run(args: argparse.Namespace) -> int:
     recordings = read_recordings(args.data)
     out = args.out.open("w") if args.out else sys.stdout
@@ -111,10 +137,10 @@ def run(args: argparse.Namespace) -> int:
             try:
                 summary = asyncio.run(
                     replay(args.url, rec.name, samples, out, args.attachment, args.frame,
-                           args.realtime, args.binary)
+                           args.realtime, args.binary, args.device_id, args.token)
                 )  # fmt: skip
             except StreamRefused as err:
-                raise CommandError(f"the service refused {rec.name}: {err}") from None
+                raise CommandError(f"the service refused {rec.name}: {err}{_hint(err)}") from None
             except IonetError as err:
                 raise CommandError(
                     f"{err}; is the service running (`ionet serve`) and --url right?"

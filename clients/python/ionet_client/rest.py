@@ -31,6 +31,10 @@ def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
     }
 
 
+def _headers(token: str | None) -> dict[str, str]:
+    return {} if token is None else {"Authorization": f"Bearer {token}"}
+
+
 def _retry(response: httpx.Response) -> bool:
     return response.status_code == 503
 
@@ -48,12 +52,19 @@ def _answer(response: httpx.Response) -> Any:
 
 
 class RestClient:
-    """Blocking REST client of one service, e.g. `RestClient("http://127.0.0.1:8000")`."""
+    """Blocking REST client of one service, e.g. `RestClient("http://127.0.0.1:8000")`;
+    `token` (from `ionet token`, with the `rest` scope) is sent as `Authorization: Bearer`."""
 
     def __init__(
-        self, base_url: str, timeout: float = 300.0, backoff: Backoff = DEFAULT_BACKOFF
+        self,
+        base_url: str,
+        timeout: float = 300.0,
+        backoff: Backoff = DEFAULT_BACKOFF,
+        token: str | None = None,
     ) -> None:
-        self._http = httpx.Client(base_url=base_url.rstrip("/"), timeout=timeout)
+        self._http = httpx.Client(
+            base_url=base_url.rstrip("/"), timeout=timeout, headers=_headers(token)
+        )
         self._backoff = backoff
 
     def trajectory(
@@ -107,9 +118,15 @@ class AsyncRestClient:
     """The asyncio twin of `RestClient`."""
 
     def __init__(
-        self, base_url: str, timeout: float = 300.0, backoff: Backoff = DEFAULT_BACKOFF
+        self,
+        base_url: str,
+        timeout: float = 300.0,
+        backoff: Backoff = DEFAULT_BACKOFF,
+        token: str | None = None,
     ) -> None:
-        self._http = httpx.AsyncClient(base_url=base_url.rstrip("/"), timeout=timeout)
+        self._http = httpx.AsyncClient(
+            base_url=base_url.rstrip("/"), timeout=timeout, headers=_headers(token)
+        )
         self._backoff = backoff
 
     async def trajectory(
@@ -162,7 +179,8 @@ def trajectory(
     attachment: str = "auto",
     initial: Initial = (0.0, 0.0, 0.0),
     timeout: float = 300.0,
+    token: str | None = None,
 ) -> Trajectory:
     """One `POST /v1/trajectory` with a client of its own."""
-    with RestClient(base_url, timeout) as client:
+    with RestClient(base_url, timeout, token=token) as client:
         return client.trajectory(samples, attachment, initial)

@@ -41,11 +41,13 @@ class ResumingStream:
         binary: bool = False,
         keep_s: float = 30.0,
         backoff: Backoff = RESUME_BACKOFF,
+        token: str | None = None,
         **ws_options: Any,
     ) -> None:
         """`keep_s`: how many seconds of samples are kept for resending (more than the
-        server's checkpoint interval); `backoff`: the reconnect attempts."""
-        self.url, self.device_id = url, device_id
+        server's checkpoint interval); `backoff`: the reconnect attempts; `token`: as for
+        `connect`."""
+        self.url, self.device_id, self.token = url, device_id, token
         self.attachment, self.initial, self.binary = attachment, initial, binary
         self.keep_s, self.backoff = keep_s, backoff
         self.ws_options = ws_options
@@ -69,7 +71,7 @@ class ResumingStream:
             try:
                 client = await connect(self.url, self.device_id, self.attachment, self.initial,
                                        self.binary, NO_RETRY, resume=resume,
-                                       **self.ws_options)  # fmt: skip
+                                       token=self.token, **self.ws_options)  # fmt: skip
                 break
             except ServiceUnavailable:
                 delay = next(delays, None)

@@ -9,6 +9,7 @@ are lost with the old session (the new one refills its window first).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 from collections.abc import AsyncIterator
 from types import TracebackType
@@ -17,6 +18,7 @@ from urllib.parse import urlencode, urlsplit, urlunsplit
 
 from websockets.asyncio.client import ClientConnection
 from websockets.asyncio.client import connect as ws_connect
+from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed, ConnectionClosedOK, InvalidHandshake
 from websockets.frames import CloseCode
 
@@ -45,6 +47,18 @@ def stream_url(url: str, device_id: str) -> str:
     return urlunsplit((parts.scheme, parts.netloc, path, urlencode({"device_id": device_id}), ""))
 
 
+def with_token(ws_options: dict[str, Any], token: str | None) -> dict[str, Any]:
+    """`ws_options` with `Authorization: Bearer token` among its handshake headers (a header
+    rather than `?token=`, which would end up in proxies' access logs)."""
+    if token is None:
+        return ws_options
+    headers = Headers(ws_options.get("additional_headers") or {})
+    if "Authorization" in headers:
+        raise ValueError("give either token= or an Authorization header, not both")
+    headers["Authorization"] = f"Bearer {token}"
+    return {**ws_options, "additional_headers": headers}
+
+
 async def open_stream(
     url: str, hello: dict[str, Any], backoff: Backoff, ws_options: dict[str, Any]
 ) -> tuple[ClientConnection, Ready]:
@@ -61,7 +75,10 @@ async def open_stream(
             why = f"cannot connect to {url}: {err}"
         else:
             try:
-                await ws.send(json.dumps(hello))
+                # A refusal (a token, the device id) may come before the server reads the
+                # hello: the send then fails, but the error message is there to be read.
+                with contextlib.suppress(ConnectionClosed):
+                    await ws.send(json.dumps(hello))
                 first = parse(await ws.recv())
             except ConnectionClosed as err:
                 why = f"{url} closed the stream before it was ready: {err}"
@@ -193,9 +210,13 @@ async def connect(
     binary: bool = False,
     backoff: Backoff = NO_RETRY,
     resume: bool = False,
+    token: str | None = None,
     **ws_options: Any,
 ) -> StreamClient:
     """Open a stream, send the hello, and wait for `ready`.
+
+    `token` (from `ionet token`; needed when the server has IONET_AUTH_SECRET set) is sent as
+    `Authorization: Bearer`, on every reconnect too.
 
     With `resume`, the server carries on from the device's last checkpoint if it has one:
     `ready["resumed"]` says so, and the samples after `ready["resume_t"]` are to be resent
@@ -213,5 +234,6 @@ async def connect(
         "initial": {"x": x, "y": y, "psi": psi},
         "resume": resume,
     }
-    ws, ready = await open_stream(full, hello, backoff, ws_options)
-    return StreamClient(ws, ready, full, hello, binary, backoff, ws_options)
+    options = with_token(ws_options, token)
+    ws, ready = await open_stream(full, hello, backoff, options)
+    return StreamClient(ws, ready, full, hello, binary, backoff, options)

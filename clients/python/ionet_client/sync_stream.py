@@ -100,13 +100,14 @@ def connect_sync(
     initial: Initial = (0.0, 0.0, 0.0),
     binary: bool = False,
     backoff: Backoff = NO_RETRY,
+    token: str | None = None,
     **ws_options: Any,
 ) -> SyncStreamClient:
     """`connect`, blocking: same arguments, same errors."""
     loop = _LoopThread()
     try:
         client = loop.run(
-            connect(url, device_id, attachment, initial, binary, backoff, **ws_options)
+            connect(url, device_id, attachment, initial, binary, backoff, token=token, **ws_options)
         )
     except BaseException:
         loop.stop()

@@ -5,7 +5,9 @@ Origin (IONET_ALLOWED_ORIGINS), then, when a secret is set, the token's signatur
 scope and device. HTTP routes take it as a dependency, `dependencies=[Depends(require(
 Scope.REST))]`, which reads the device from a `device_id` or `id` path parameter, else the
 `device_id` query. A WebSocket route accepts, then `if not await authorized(ws, Scope.WATCH,
-device_id): return` (the client gets the error message, then close 1008).
+device_id): return` (the client gets the error message, then close 1008). A route that
+learns its device only from the body authorizes with `device_id=None` first, so that no
+body is read for a client without a token, then calls `check_device(grant, device)`.
 """
 
 from __future__ import annotations
@@ -30,9 +32,13 @@ _TOKEN_IN_URL = re.compile(r"(token=)[^&\s\"']+")
 
 
 class Scope(StrEnum):
-    STREAM = "stream"  # /v1/stream and other sockets that feed samples
-    WATCH = "watch"  # sockets that only read a device's poses
+    STREAM = "stream"  # /v1/stream and the other ways of feeding samples (HTTP ingest)
+    WATCH = "watch"  # reading a device's poses: /v1/watch (and GET /v1/devices/{id}/poses)
     REST = "rest"  # HTTP endpoints
+
+
+# What an endpoint accepts: one scope, any of several, or None (any valid token).
+Scopes = Scope | frozenset[Scope] | None
 
 
 @dataclass(frozen=True)
@@ -52,8 +58,9 @@ def issue(secret: str, device: str, ttl_s: float, scopes: Iterable[Scope | str])
     return jwt.encode(claims, secret, algorithm=ALGORITHM)
 
 
-def verify(secret: str, token: str, scope: Scope | None, device: str | None) -> Grant:
-    """The token's grant if it is valid for `scope` (None: any) on `device` (None: any)."""
+def verify(secret: str, token: str, scope: Scopes, device: str | None) -> Grant:
+    """The token's grant if it is valid for `scope` (one of them if several; None: any) on
+    `device` (None: any)."""
     try:
         claims = jwt.decode(
             token, secret, algorithms=[ALGORITHM], options={"require": ["exp", "sub", "scope"]}
@@ -65,22 +72,31 @@ def verify(secret: str, token: str, scope: Scope | None, device: str | None) -> 
     if not isinstance(claims["sub"], str) or not isinstance(claims["scope"], str):
         raise ApiError(Code.BAD_TOKEN, "invalid token: sub and scope must be strings")
     grant = Grant(claims["sub"], frozenset(claims["scope"].split()), float(claims["exp"]))
-    if scope is not None and scope not in grant.scopes:
+    wanted = frozenset({scope}) if isinstance(scope, Scope) else scope
+    if wanted is not None and not wanted & grant.scopes:
         have = ",".join(sorted(grant.scopes)) or "none"
-        raise ApiError(Code.WRONG_SCOPE, f"the token's scopes ({have}) do not include {scope}")
-    if device is not None and device != grant.device:
-        raise ApiError(Code.WRONG_DEVICE, "the token is for another device")
+        need = " or ".join(sorted(wanted))
+        raise ApiError(Code.WRONG_SCOPE, f"the token's scopes ({have}) do not include {need}")
+    if device is not None:
+        check_device(grant, device)
     return grant
 
 
-def token_of(conn: HTTPConnection) -> str | None:
-    """`Authorization: Bearer T`, or on a WebSocket also `?token=T` (browsers cannot set
-    headers there)."""
+def check_device(grant: Grant | None, device: str) -> None:
+    """Refuse `grant` (None: authentication is off) for any device but its own."""
+    if grant is not None and device != grant.device:
+        raise ApiError(Code.WRONG_DEVICE, "the token is for another device")
+
+
+def token_of(conn: HTTPConnection, in_query: bool) -> str | None:
+    """`Authorization: Bearer T`, or with `in_query` also `?token=T`: on a WebSocket (browsers
+    cannot set headers there) and on HTTP ingest (Sensor Logger's push sets none). Elsewhere
+    a query token is not taken: it would be in access logs (RedactTokens scrubs ours)."""
     header = conn.headers.get("authorization", "")
     scheme, _, value = header.partition(" ")
     if scheme.lower() == "bearer" and value.strip():
         return value.strip()
-    if conn.scope["type"] == "websocket":
+    if in_query:
         return conn.query_params.get("token") or None
     return None
 
@@ -97,21 +113,24 @@ def check_origin(conn: HTTPConnection, allowed: frozenset[str]) -> None:
         raise ApiError(Code.BAD_ORIGIN, f"origin {origin!r} is not allowed")
 
 
-def authorize(conn: HTTPConnection, scope: Scope | None, device_id: str | None) -> Grant | None:
-    """The check every /v1 endpoint makes; raises ApiError with the code to answer."""
+def authorize(
+    conn: HTTPConnection, scope: Scopes, device_id: str | None, query_token: bool | None = None
+) -> Grant | None:
+    """The check every /v1 endpoint makes; raises ApiError with the code to answer.
+    `query_token`: whether `?token=` counts (default: on WebSockets only)."""
     settings: Settings = conn.app.state.service.settings
     check_origin(conn, settings.origins)
     if settings.auth_secret is None:
         return None
-    token = token_of(conn)
+    in_query = conn.scope["type"] == "websocket" if query_token is None else query_token
+    token = token_of(conn, in_query)
     if token is None:
-        how = "?token= or Authorization: Bearer" if conn.scope["type"] == "websocket" else (
-            "Authorization: Bearer")  # fmt: skip
+        how = "?token= or Authorization: Bearer" if in_query else "Authorization: Bearer"
         raise ApiError(Code.NO_TOKEN, f"a token is required ({how}); see `ionet token`")
     return verify(settings.auth_secret.get_secret_value(), token, scope, device_id)
 
 
-def require(scope: Scope | None) -> Callable[[HTTPConnection], Grant | None]:
+def require(scope: Scopes) -> Callable[[HTTPConnection], Grant | None]:
     """A FastAPI dependency for HTTP routes: `authorize` for `scope` on the request's device,
     if it names one; a refusal is answered 401/403 with {code, message}."""
 
@@ -124,7 +143,7 @@ def require(scope: Scope | None) -> Callable[[HTTPConnection], Grant | None]:
     return dependency
 
 
-async def authorized(ws: WebSocket, scope: Scope, device_id: str | None) -> bool:
+async def authorized(ws: WebSocket, scope: Scopes, device_id: str | None) -> bool:
     """On an accepted WebSocket: whether `authorize` passes; if not, the client has been
     sent the error and the socket closed."""
     try:

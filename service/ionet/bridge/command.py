@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import os
 import sys
 from typing import TextIO
 
@@ -20,7 +21,7 @@ from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from ionet.bridge.sensorserver import CLOSES, EventError, Merger, sensors_url
 from ionet.pose_csv import write_poses
-from ionet_client import connect
+from ionet_client import IonetError, connect
 
 FRAME = 10  # rows per frame: one stride
 RATE_CHECK_S = 3.0  # device time after which a low sampling rate is reported
@@ -40,6 +41,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--device-id", default="sensorserver", help="device id at the service")
     p.add_argument("--attachment", default="auto", help='"auto" (default) or an attachment')
     p.add_argument("--out", help="CSV file for the poses (default: stdout)")
+    p.add_argument(
+        "--token",
+        default=os.environ.get("IONET_TOKEN") or None,
+        help="access token for --device-id (`ionet token --device ID --scope stream`) for a "
+        "service with IONET_AUTH_SECRET set (default: $IONET_TOKEN)",
+    )
     p.set_defaults(run=run)
 
 
@@ -52,11 +59,11 @@ def _rate_warning(rows_seen: int, span_s: float) -> str | None:
 
 
 async def bridge(
-    phone: str, url: str, device_id: str, attachment: str, out: TextIO
+    phone: str, url: str, device_id: str, attachment: str, out: TextIO, token: str | None = None
 ) -> dict[str, object]:
     """Forward until the phone closes; returns the service's `end` summary."""
     merger, pending, seen, warned = Merger(), np.zeros((0, 7)), 0, False
-    client = await connect(url, device_id, attachment=attachment)
+    client = await connect(url, device_id, attachment=attachment, token=token)
     async with client:
         reader = asyncio.create_task(write_poses(client, out, "ionet bridge"))
         try:
@@ -94,10 +101,13 @@ def run(args: argparse.Namespace) -> int:
     out = open(args.out, "w") if args.out else sys.stdout  # noqa: SIM115
     try:
         out.write("t,x,y,psi,attachment\n")
-        summary = asyncio.run(bridge(args.phone, args.url, args.device_id, args.attachment, out))
+        summary = asyncio.run(
+            bridge(args.phone, args.url, args.device_id, args.attachment, out, args.token)
+        )
     except KeyboardInterrupt:
         return 130
-    except (ConnectionError, OSError, InvalidHandshake, InvalidURI, ValueError) as err:
+    # IonetError: the service refused the stream (a missing or wrong token, a bad device id).
+    except (ConnectionError, OSError, InvalidHandshake, InvalidURI, ValueError, IonetError) as err:
         print(f"ionet bridge: {err}", file=sys.stderr)
         return 1
     finally:

@@ -1,4 +1,8 @@
-"""`GET /v1/devices/{id}/poses` and the watch socket `/v1/watch?device_id=ID`."""
+"""`GET /v1/devices/{id}/poses` and the watch socket `/v1/watch?device_id=ID`.
+
+Both only read a device's poses: with authentication on, a token for that device with the
+`watch` scope (the poses endpoint, being HTTP, also takes `rest`: either token a viewer or
+a REST client holds reads them)."""
 
 from __future__ import annotations
 
@@ -6,9 +10,10 @@ import asyncio
 import contextlib
 import math
 
-from fastapi import APIRouter, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
 
+from ionet.api.auth import Scope, authorized, require
 from ionet.api.devices.log import pose_dict
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import refuse
@@ -17,6 +22,7 @@ from ionet.api.stream.outbox import Close, Outbox
 from ionet.api.stream.protocol import DEVICE_ID
 
 router = APIRouter()
+READ_POSES = frozenset({Scope.WATCH, Scope.REST})
 
 
 def _since(value: str | None) -> float | None:
@@ -31,7 +37,11 @@ def _since(value: str | None) -> float | None:
     return t
 
 
-@router.get("/v1/devices/{device_id}/poses", summary="Poses of a device's current session")
+@router.get(
+    "/v1/devices/{device_id}/poses",
+    summary="Poses of a device's current session",
+    dependencies=[Depends(require(READ_POSES))],
+)
 async def poses(request: Request, device_id: str) -> JSONResponse:
     service: Service = request.app.state.service
     since = _since(request.query_params.get("since"))
@@ -62,9 +72,12 @@ async def watch(ws: WebSocket) -> None:
     service: Service = ws.app.state.service
     await ws.accept()
     device = ws.query_params.get("device_id", "")
+    if not DEVICE_ID.fullmatch(device):
+        err = ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 of [A-Za-z0-9_.-]")
+        return await refuse(ws, service.metrics, err)
+    if not await authorized(ws, Scope.WATCH, device):
+        return
     try:
-        if not DEVICE_ID.fullmatch(device):
-            raise ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 of [A-Za-z0-9_.-]")
         since = _since(ws.query_params.get("since"))
     except ApiError as err:
         return await refuse(ws, service.metrics, err)

@@ -1,10 +1,14 @@
-"""`POST /v1/ingest/sensor-logger`: the URL a user pastes into Sensor Logger's HTTP push."""
+"""`POST /v1/ingest/sensor-logger`: the URL a user pastes into Sensor Logger's HTTP push.
+
+With authentication on, a token with the `stream` scope for the device fed. The app's push
+sends a URL and a body, no header of the user's choosing, so `?token=` is taken here too."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
+from ionet.api.auth import Scope, authorize, check_device
 from ionet.api.drops import MALFORMED
 from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import FRAMES
@@ -23,6 +27,9 @@ router = APIRouter()
 )
 async def sensor_logger(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
+    # The token first, so that no body is read for a client without one; the device it must
+    # be for may come from the body.
+    grant = authorize(request, Scope.STREAM, None, query_token=True)
     push = parse(await read_body(request, service.settings.max_body_bytes))
     if push.is_test:
         return JSONResponse({"status": "ok", "test": True})
@@ -35,6 +42,7 @@ async def sensor_logger(request: Request) -> JSONResponse:
             Code.BAD_DEVICE_ID,
             "give ?device_id= (or a deviceId) of 1-64 characters of [A-Za-z0-9_.-]",
         )
+    check_device(grant, device)
     feeds: Feeds = request.app.state.ingest
     key = "" if push.session_id is None else str(push.session_id)
     feed = await feeds.get(device, key, request.client.host if request.client else "")
