@@ -13,9 +13,13 @@ function defaultUrl() {
   return (location.protocol === "https:" ? "wss://" : "ws://") +
          (served ? location.host : "127.0.0.1:8000");
 }
+// A link such as https://HOST:8000/?device_id=my-phone&token=T fills in the device and the
+// token (`ionet token`); the token is not stored: it stays in that link.
+const pageQuery = new URLSearchParams(location.search);
 $("url").value = localStorage.getItem("ionet.url") || defaultUrl();
-$("device").value = localStorage.getItem("ionet.device") ||
+$("device").value = pageQuery.get("device_id") || localStorage.getItem("ionet.device") ||
   "web-" + Math.random().toString(36).slice(2, 10);
+$("token").value = pageQuery.get("token") || "";
 
 function log(text, cls) {
   const line = document.createElement("div");
@@ -143,14 +147,15 @@ async function start() {
   const device = $("device").value.trim();
   if (!/^[A-Za-z0-9_.-]{1,64}$/.test(device)) { log("device id: 1-64 of A-Z a-z 0-9 _ . -", "err"); return; }
   const url = $("url").value.trim();
+  const token = $("token").value.trim();
   localStorage.setItem("ionet.url", url);
   localStorage.setItem("ionet.device", device);
   resetTrack();
   state.running = true;
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
-  if (state.source === "watch") { startWatch(url, device, 0); return; }
+  if (state.source === "watch") { startWatch(url, device, token, 0); return; }
   const frameSize = state.source === "csv" ? Math.max(1, Math.min(1000, Number($("frame").value) || 10)) : 10;
-  state.link = new Link(url, device, $("attachment").value, frameSize, {
+  state.link = new Link(url, device, token, $("attachment").value, frameSize, {
     message: onMessage, status: setStatus, log, sent: onSent, closed: onClosed,
   });
   if (state.source === "phone") startMotion();
@@ -223,8 +228,8 @@ function onPose(p) {
 }
 
 // ---------------------------------------------------------------- watching another device
-function startWatch(url, device, attempt) {
-  const ws = new WebSocket(url.replace(/\/+$/, "") + "/v1/watch?device_id=" + encodeURIComponent(device));
+function startWatch(url, device, token, attempt) {
+  const ws = new WebSocket(socketUrl(url, "/v1/watch", device, token));
   state.watch = ws;
   setStatus("connecting");
   ws.onopen = () => setStatus("watching " + device);
@@ -245,7 +250,7 @@ function startWatch(url, device, attempt) {
     }
     const wait = BACKOFF_MS[Math.min(attempt, BACKOFF_MS.length - 1)];
     setStatus(`offline, retrying in ${(wait / 1000).toFixed(1)} s`);
-    state.timer = setTimeout(() => state.running && startWatch(url, device, attempt + 1), wait);
+    state.timer = setTimeout(() => state.running && startWatch(url, device, token, attempt + 1), wait);
   };
 }
 

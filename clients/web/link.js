@@ -3,11 +3,19 @@
 "use strict";
 
 const BACKOFF_MS = [500, 1000, 2000, 4000, 8000, 10000];
-// Closes after which trying again cannot help: a bad hello or device id, a replaced
-// connection, a frame too big.
+// Closes after which trying again cannot help: a bad hello or device id, a refused token, a
+// replaced connection, a frame too big.
 const FATAL_CLOSES = new Set([1003, 1008, 1009]);
 const FLUSH_MS = 100;         // rows wait at most this long for a frame
 const OFFLINE_ROWS = 60 * 100; // a minute of samples kept while disconnected
+
+// ws(s)://host/path?device_id=…[&token=…]: browsers cannot set headers on a WebSocket, so a
+// token goes in the query (the service keeps it out of its logs).
+function socketUrl(base, path, device, token) {
+  const query = new URLSearchParams({ device_id: device });
+  if (token) query.set("token", token);
+  return base.replace(/\/+$/, "") + path + "?" + query;
+}
 
 // Binary frame: uint32 seq, uint16 count, uint16 flags=0, then count x (float64 t, 6 x float32).
 function binaryFrame(seq, rows) {
@@ -25,8 +33,8 @@ function binaryFrame(seq, rows) {
 
 class Link {
   // on: {message(msg), status(text), log(text, cls), sent(rows)}
-  constructor(url, device, attachment, frameSize, on) {
-    Object.assign(this, { url, device, attachment, frameSize, on });
+  constructor(url, device, token, attachment, frameSize, on) {
+    Object.assign(this, { url, device, token, attachment, frameSize, on });
     this.queue = [];
     this.seq = 0;
     this.ws = null;
@@ -42,8 +50,7 @@ class Link {
   }
 
   open() {
-    const ws = new WebSocket(this.url.replace(/\/+$/, "") + "/v1/stream?device_id=" +
-                             encodeURIComponent(this.device));
+    const ws = new WebSocket(socketUrl(this.url, "/v1/stream", this.device, this.token));
     ws.binaryType = "arraybuffer";
     this.ws = ws;
     this.ready = false;
