@@ -41,7 +41,7 @@ def blocks(section: str, tag: str = "") -> list[list[str]]:
 
 
 def env() -> dict[str, str]:
-    path = os.pathsep.join([str(ROOT / "service"), str(ROOT / "clients")])
+    path = os.pathsep.join([str(ROOT / "service"), str(ROOT / "clients" / "python")])
     return {**os.environ, "PYTHONPATH": path, "IONET_LOG_LEVEL": "warning"}
 
 

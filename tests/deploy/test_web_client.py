@@ -40,8 +40,9 @@ async def drive(devtools_url: str, service_ws: str, csv: Path, n_rows: int) -> d
         doc = await dt.call("DOM.getDocument")
         node = await dt.call("DOM.querySelector", nodeId=doc["root"]["nodeId"], selector="#file")
         await dt.call("DOM.setFileInputFiles", files=[str(csv)], nodeId=node["nodeId"])
-        await dt.wait_for("!document.getElementById('start').disabled", 10)
-        assert await dt.js("document.getElementById('s-total').textContent") == str(n_rows)
+        # Start is enabled for the phone source before any file: wait for the CSV itself.
+        await dt.wait_for(f"document.getElementById('s-total').textContent === '{n_rows}'", 10)
+        assert await dt.js("!document.getElementById('start').disabled")
         await dt.js("document.getElementById('start').click()")
         await dt.wait_for("Number(document.getElementById('s-poses').textContent) > 20", 20)
         await dt.js(

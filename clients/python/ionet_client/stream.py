@@ -29,7 +29,9 @@ from ionet_client.wire import Rows, binary_frame, json_frame
 
 STREAM_PATH = "/v1/stream"
 # Refusals that may pass: models still loading, or the session limit reached.
-RETRY_CODES = frozenset({"not_ready", "overloaded"})
+# Refusals that pass with time: loading, full, or restarting (a rolling update's next replica,
+# or this one once restarted, takes the stream).
+RETRY_CODES = frozenset({"not_ready", "overloaded", "draining"})
 # Closes that a reconnect may cure: going away, abnormal, internal, restart, try again, gateway.
 RETRY_CLOSES = frozenset({
     CloseCode.GOING_AWAY, CloseCode.ABNORMAL_CLOSURE, CloseCode.INTERNAL_ERROR,
