@@ -41,6 +41,7 @@ def nginx(workdir: Path, upstreams: list[str]) -> Iterator[str]:
     site, n = re.subn(r"(    server 127\.0\.0\.1:\d+ [^\n]*\n)+", servers, site)
     assert n == 1, "deploy/nginx/ionet.conf lost its upstream servers"
     site = site.replace("listen 127.0.0.1:8080;", f"listen 127.0.0.1:{port};")
+    site = site.replace("/var/log/nginx/access.log", f"{workdir}/logs/access.log")
     for sub in ("logs", "tmp"):
         (workdir / sub).mkdir(exist_ok=True)
     main = f"""

@@ -10,6 +10,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import httpx
 import pytest
 from nginx_server import nginx
 from phone import Phone, assert_equals_rest
@@ -115,3 +116,10 @@ def test_kill_9_behind_nginx_reconnects_within_5_s_and_resumes(cluster: Cluster)
     assert phone.repeats == 0  # the client passed each pose on once
     assert_equals_rest(phone, survivor, atol=1e-3)  # the bound; it is in fact exact
     assert_equals_rest(phone, survivor)
+
+
+def test_nginx_logs_no_token(cluster: Cluster) -> None:
+    r = httpx.get(f"{cluster.front.http}/healthz?token=not-for-the-log", trust_env=False)
+    assert r.status_code == 200
+    log = (cluster.front.log.parent / "logs" / "access.log").read_text()
+    assert "GET /healthz HTTP/1.1" in log and "not-for-the-log" not in log
