@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ionet.api.stream import wire
+from ionet.api.wire import layout
 
 RATE_HZ = 100
 FRAME = 10  # samples per frame
@@ -39,7 +39,7 @@ SLOT = 0.002  # send-schedule granularity [s]: at most 50 wake-ups per 0.1 s per
 @dataclass
 class Device:
     id: str
-    records: np.ndarray  # wire.RECORD [frames * FRAME]
+    records: np.ndarray  # layout.RECORD [frames * FRAME]
     phase: float
     sent: np.ndarray  # monotonic send time per frame (NaN: not sent)
     received: np.ndarray  # monotonic pose arrival per frame (NaN: none)
@@ -56,19 +56,19 @@ class Device:
 
 def device_records(source: np.ndarray, offset: int, n_samples: int, t0: float) -> np.ndarray:
     """`n_samples` records on a uniform 100 Hz clock, values from `source` (wrapping round)."""
-    rec = np.zeros(n_samples, wire.RECORD)
+    rec = np.zeros(n_samples, layout.RECORD)
     rec["t"] = t0 + np.arange(n_samples) / RATE_HZ
     idx = (offset + np.arange(n_samples)) % len(source)
     rec["imu"] = source[idx]
     return rec
 
 
-_FRAME_BYTES = wire.frame_dtype(FRAME).itemsize
+_FRAME_BYTES = layout.frame_dtype(FRAME).itemsize
 
 
 def frame_blob(records: np.ndarray) -> bytes:
     """Every frame of `records` (seq 0, 1, ...) serialised once, before the clock starts."""
-    return wire.frames(0, records["t"], records["imu"], FRAME).tobytes()
+    return layout.frames(0, records["t"], records["imu"], FRAME).tobytes()
 
 
 def frame_bytes(dev: Device, k: int) -> bytes:

@@ -34,7 +34,7 @@ from benchmarks.server import start_server, wait_idle
 from benchmarks.server_metrics import scrape
 from benchmarks.step import Step, run_step
 from benchmarks.stream_load import parse_args
-from ionet.api.stream import wire
+from ionet.api.wire import layout
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("capacity", "flood", "attack")
@@ -44,12 +44,12 @@ def hostile_frames() -> dict[str, bytes]:
     """The two frames of the attack scenario, as binary stream frames."""
     still = [0.0, 0.0, 9.81, 0.0, 0.0, 0.0]
     sparse = np.array([[k * 0.24, *still] for k in range(1000)])
-    n = ((1 << 20) - wire.HEADER.itemsize) // wire.RECORD.itemsize  # records that fill 1 MiB
+    n = ((1 << 20) - layout.HEADER.itemsize) // layout.RECORD.itemsize  # records that fill 1 MiB
     # 20 Hz, the sparsest input still bridged: the most grid samples a frame can make.
     dense = np.array([[k * 0.05, *still] for k in range(n)])
     return {
-        "amplify": wire.encode(0, sparse[:, 0], sparse[:, 1:]),
-        "mib": wire.encode(0, dense[:, 0], dense[:, 1:]),
+        "amplify": layout.encode(0, sparse[:, 0], sparse[:, 1:]),
+        "mib": layout.encode(0, dense[:, 0], dense[:, 1:]),
     }
 
 

@@ -57,6 +57,24 @@ def test_service_and_training_never_import_each_other() -> None:
         assert offenders(PKG / "training", ("ionet.api",)) == []
 
 
+# Inside api/: the modules that translate HTTP and WebSocket, and what they stand on.
+TRANSPORTS = (
+    "ionet.api.stream", "ionet.api.rest.routes", "ionet.api.ingest", "ionet.api.devices",
+    "ionet.api.app", "ionet.api.page", "ionet.api.command",
+)  # fmt: skip
+BELOW_TRANSPORTS = ("service.py", "sessions", "wire", "batching", "errors.py", "drops.py")
+
+
+def test_nothing_below_a_transport_imports_one() -> None:
+    api = PKG / "api"
+    every = imported_modules(api)
+    below = [p for p in every if p.relative_to(api).parts[0] in BELOW_TRANSPORTS]
+    assert {p.relative_to(api).parts[0] for p in below} == set(BELOW_TRANSPORTS)
+    bad = [f"{p.relative_to(PKG)}: {m}" for p in below for m in every[p]
+           if m.startswith(TRANSPORTS)]  # fmt: skip
+    assert bad == []
+
+
 def test_the_python_client_needs_only_websockets_httpx_and_the_standard_library() -> None:
     client = PKG.parents[1] / "clients" / "python" / "ionet_client"
     allowed = {"ionet_client", "websockets", "httpx", "__future__", *sys.stdlib_module_names}

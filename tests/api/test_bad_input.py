@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import SERVER_ENV, Server, closing, walk
-from ionet.api.stream.wire import HEADER, MAX_RECORDS
+from ionet.api.wire.layout import HEADER, MAX_RECORDS
 from ionet_client import connect
 from ionet_client.wire import binary_frame, json_frame
 

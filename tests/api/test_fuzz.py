@@ -18,7 +18,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
 from conftest import Server
-from ionet.api.stream.wire import HEADER, RECORD
+from ionet.api.wire.layout import HEADER, RECORD
 
 DOCUMENTED_CLOSES = {1000, 1003, 1008, 1009, 1013}
 FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

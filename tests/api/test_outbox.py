@@ -7,7 +7,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from ionet.api.stream.outbox import pose_text
+from ionet.api.sessions.outbox import pose_text
 from ionet.core.tracker import Pose
 
 

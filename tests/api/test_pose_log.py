@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from array import array
 
-from ionet.api.devices import log as pose_log
-from ionet.api.devices.log import LOG_POSES, PoseLog
+from ionet.api.sessions import pose_log
+from ionet.api.sessions.pose_log import LOG_POSES, PoseLog
 from ionet.core.tracker import Pose
 
 

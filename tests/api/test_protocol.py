@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ionet.api.errors import Code
-from ionet.api.stream.protocol import (
+from ionet.api.wire.protocol import (
     DEVICE_ID,
     End,
     FrameError,

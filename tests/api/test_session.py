@@ -16,10 +16,10 @@ from hypothesis import strategies as st
 from conftest import walk
 from ionet.api.batching import Batcher
 from ionet.api.metrics import Metrics
+from ionet.api.sessions.outbox import Close
+from ionet.api.sessions.session import Session
 from ionet.api.state import MemoryStore
-from ionet.api.stream.outbox import Close
-from ionet.api.stream.protocol import Imu
-from ionet.api.stream.session import Session
+from ionet.api.wire.protocol import Imu
 from ionet.core.registry import ModelRegistry
 
 ROWS = walk("handheld", 12.0, seed=3)

@@ -16,7 +16,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
 
 from conftest import SERVER_ENV, Server, closing, serve, tiny_receive_buffer, walk
-from ionet.api.stream.outbox import CONTROL_LIMIT
+from ionet.api.sessions.outbox import CONTROL_LIMIT
 from ionet_client import StreamClosed, connect
 from ionet_client.wire import binary_frame, json_frame
 

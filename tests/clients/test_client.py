@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from ionet.api.stream.wire import HEADER, RECORD
+from ionet.api.wire.layout import HEADER, RECORD
 from ionet.replay_command import device_id
 from ionet_client.stream import stream_url
 from ionet_client.wire import MAX_RECORDS, binary_frame, json_frame

@@ -18,7 +18,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from ionet.api.stream.wire import encode
+from ionet.api.wire.layout import encode
 from server_process import HOST, ROOT, child_env, free_port, ionet_serve, running, tail
 
 DEPLOY = ROOT / "deploy"

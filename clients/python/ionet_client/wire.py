@@ -1,7 +1,7 @@
 """Encoding of sample frames (docs/protocol.md); samples are rows [t, ax, ay, az, gx, gy, gz].
 
 Rows may be any sequence of 7 numbers per row, numpy arrays included (read via `tolist`).
-The binary layout is the service's `ionet.api.stream.wire`, written here with `struct` so
+The binary layout is the service's `ionet.api.wire.layout`, written here with `struct` so
 that the client needs neither numpy nor the service (tests/clients/test_wire_layout.py holds
 the two to the same bytes).
 """

@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from ionet.api.auth import Scope, issue
 from ionet.api.settings import Settings
-from ionet.api.stream.protocol import DEVICE_ID
+from ionet.api.wire.protocol import DEVICE_ID
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

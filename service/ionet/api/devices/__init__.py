@@ -1,5 +1,1 @@
-"""Poses kept per device, for clients that do not read replies: GET and the watch socket."""
-
-from ionet.api.devices.log import DevicePoses
-
-__all__ = ["DevicePoses"]
+"""Each device's poses over HTTP: GET /v1/devices/{id}/poses and the /v1/watch socket."""

@@ -14,12 +14,12 @@ from fastapi import APIRouter, Depends, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import JSONResponse
 
 from ionet.api.auth import Scope, authorized, require
-from ionet.api.devices.log import pose_dict
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
-from ionet.api.stream.outbox import Close, Outbox
-from ionet.api.stream.protocol import DEVICE_ID
+from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.sessions.pose_log import pose_dict
+from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})

@@ -23,9 +23,9 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import Convention
 from ionet.api.ingest.reorder import Reorder
 from ionet.api.service import Service
-from ionet.api.stream.outbox import Close
-from ionet.api.stream.protocol import SEQ_MOD, Imu
-from ionet.api.stream.session import Session
+from ionet.api.sessions.outbox import Close
+from ionet.api.sessions.session import Session
+from ionet.api.wire.protocol import SEQ_MOD, Imu
 
 REORDER_S = 2.0  # device time a push may arrive late and still be put in order
 FLUSH_IDLE_S = 1.5

@@ -16,7 +16,7 @@ from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.sensor_logger import PushError, convert, parse
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
-from ionet.api.stream.protocol import DEVICE_ID
+from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ionet.api.stream.protocol import Initial
+from ionet.api.wire.protocol import Initial
 
 Row = Annotated[list[float], Field(min_length=7, max_length=7)]
 

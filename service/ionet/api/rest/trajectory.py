@@ -14,7 +14,7 @@ from starlette.requests import Request
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.rest.schemas import TrajectoryRequest
-from ionet.api.stream.protocol import out_of_range, range_text
+from ionet.api.wire.protocol import out_of_range, range_text
 from ionet.core.readers.user import RecordingFormatError, parse_csv, samples_to_recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import TrackResult, track

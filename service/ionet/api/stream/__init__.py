@@ -1,1 +1,1 @@
-"""The WebSocket streaming API: wire protocol, per-device session, route."""
+"""The WebSocket transport: /v1/stream's route and uvicorn's protocol class."""

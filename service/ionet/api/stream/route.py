@@ -15,8 +15,9 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import refuse
 from ionet.api.metrics import Metrics
 from ionet.api.service import Service
-from ionet.api.stream.outbox import Close, Outbox
-from ionet.api.stream.protocol import (
+from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.sessions.session import Session
+from ionet.api.wire.protocol import (
     DEVICE_ID,
     End,
     FrameError,
@@ -27,8 +28,7 @@ from ionet.api.stream.protocol import (
     parse_binary,
     parse_text,
 )
-from ionet.api.stream.protocol import Message as ClientMessage
-from ionet.api.stream.session import Session
+from ionet.api.wire.protocol import Message as ClientMessage
 
 log = logging.getLogger(__name__)
 router = APIRouter()

@@ -29,10 +29,10 @@ from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
+from ionet.api.sessions.fairness import WindowBucket
+from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.state import StateStore
-from ionet.api.stream.fairness import WindowBucket
-from ionet.api.stream.outbox import Close, Outbox
-from ionet.api.stream.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
+from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import MIN_RATE_HZ
 from ionet.core.tracker import Pose, Tracker, WindowJob

@@ -14,8 +14,8 @@ from collections import OrderedDict
 from dataclasses import asdict
 
 from ionet.api.errors import ApiError
-from ionet.api.stream.outbox import Close, Outbox
-from ionet.api.stream.session import Session
+from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.sessions.session import Session
 from ionet.core.tracker import Pose
 
 LOG_POSES = 36_000  # an hour at 10 Hz

@@ -1,6 +1,6 @@
 """Parsing of client messages (docs/protocol.md); no I/O, no session state.
 
-Binary frames have the layout of `ionet.api.stream.wire`.
+Binary frames have the layout of `ionet.api.wire.layout`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ionet.api.errors import ApiError, Code
-from ionet.api.stream.wire import HEADER, RECORD, SEQ_MOD
+from ionet.api.wire.layout import HEADER, RECORD, SEQ_MOD
 
 DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
