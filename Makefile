@@ -40,10 +40,14 @@ lock: $(BIN)/.dev
 evaluate: $(BIN)/.runtime
 	$(BIN)/ionet evaluate --method ionet,pdr,sins,still --data $(DATA) --split test
 
+# One replica per core behind nginx (deploy/nginx/ionet.conf), as a box is best deployed;
+# REPLICAS=1 for the one process (no nginx needed). stream_load measures latency against N,
+# so it admits every device; overload keeps the default capacity.
+REPLICAS ?= $(shell nproc)
 bench: $(BIN)/.dev
 	$(BIN)/pip install -q -e '.[bench]'
-	$(BIN)/python -m benchmarks.stream_load
-	$(BIN)/python -m benchmarks.overload
+	IONET_MAX_SESSIONS=400 $(BIN)/python -m benchmarks.stream_load --replicas $(REPLICAS)
+	$(BIN)/python -m benchmarks.overload --replicas $(REPLICAS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache

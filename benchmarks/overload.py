@@ -28,10 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.data import load_sources, save_sources
-from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
 from benchmarks.server import start_server, wait_idle
-from benchmarks.server_metrics import scrape
 from benchmarks.step import Step, run_step
 from benchmarks.stream_load import parse_args
 from ionet.api.wire import layout
@@ -111,8 +109,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--measure", type=float, default=20.0, help="seconds measured (20)")
     p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
     p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
+    p.add_argument("--replicas", type=int, default=1, help="as benchmarks.stream_load's (1)")
     args = p.parse_args(argv)
-    base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure)])
+    base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure),
+                       "--replicas", str(args.replicas)])  # fmt: skip
     base.data, base.no_ceiling = args.data, True
     out = args.out or ROOT / "out" / "benchmarks" / time.strftime("overload-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
@@ -124,16 +124,16 @@ def main(argv: list[str] | None = None) -> int:
         log(f"{kind} data: {len(sources)} recordings")
         rows = []
         with start_server(base, out) as server:
-            capacity = int(scrape(server.base)[("ionet_capacity_sessions", ())])
+            capacity = int(server.scrape()[("ionet_capacity_sessions", ())])
             for name in args.only.split(","):
                 bars = scenario(name, capacity, args.offered)
                 base.p99_ms = bars["p99_ms"]
                 log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
                 step = run_step(base, server, npz, len(sources), bars["devices"], work,
                                 None, extra=bars["extra"], attacks=bars["attacks"])  # fmt: skip
-                wait_idle(server.base)
+                wait_idle(server)
                 time.sleep(2.0)
-                rss_after = rss_bytes(server.pid) / 2**20 if server.pid else float("nan")
+                rss_after = server.rss_mb()
                 passed = verdict(name, bars, step, rss_after, capacity)
                 log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
                 rows.append({"name": name, "step": asdict(step), "rss_after_mb": rss_after,

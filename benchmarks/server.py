@@ -16,11 +16,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
 
+from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
 from benchmarks.server_metrics import scrape
 
@@ -37,9 +38,27 @@ def free_port() -> int:
 
 @dataclass
 class Server:
+    """What a benchmark drives: devices connect to `base`, which is the one `ionet serve` or
+    nginx in front of several (benchmarks.cluster); metrics and CPU cover all of them."""
+
     base: str
-    pid: int | None
+    pid: int | None  # the (first) replica's: what a profiler attaches to
     popen: subprocess.Popen[bytes] | None = None
+    replicas: list[str] = field(default_factory=list)  # each replica's own base URL
+    processes: dict[str, int] = field(default_factory=dict)  # server side, by name, metered
+
+    def scrape(self) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+        """Every replica's /metrics, summed sample by sample."""
+        total: dict[tuple[str, tuple[tuple[str, str], ...]], float] = {}
+        for base in self.replicas or [self.base]:
+            for key, value in scrape(base).items():
+                total[key] = total.get(key, 0.0) + value
+        return total
+
+    def rss_mb(self) -> float:
+        """Resident memory of the replicas (not nginx) [MiB]."""
+        pids = [p for name, p in self.processes.items() if name.startswith("server")]
+        return sum(rss_bytes(p) for p in pids) / 2**20 if pids else float("nan")
 
 
 def server_env(args: argparse.Namespace) -> dict[str, str]:
@@ -110,17 +129,30 @@ def wait_ready(popen: subprocess.Popen[bytes], base: str, log_path: Path) -> Non
 def start_server(
     args: argparse.Namespace, out: Path, prefix: list[str] | None = None, tag: str = "server"
 ) -> Iterator[Server]:
-    port = free_port()
-    log_path = out / f"{tag}.log"
-    popen = spawn(port, log_path, {**server_env(args), "IONET_LOG_LEVEL": "warning"}, prefix)
-    base = f"http://{HOST}:{port}"
+    """`ionet serve`, or with `args.replicas` > 1 that many behind nginx (benchmarks.cluster)."""
+    from benchmarks.cluster import nginx
+
+    n = getattr(args, "replicas", 1)
+    env = {**server_env(args), "IONET_LOG_LEVEL": "warning"}
+    tags = [tag] if n == 1 else [f"{tag}-{k}" for k in range(n)]
+    ports = [free_port() for _ in tags]
+    popens = [spawn(p, out / f"{t}.log", env, prefix) for p, t in zip(ports, tags, strict=True)]
+    bases = [f"http://{HOST}:{p}" for p in ports]
     try:
-        wait_ready(popen, base, log_path)
-        log(f"{tag}: ionet serve pid {popen.pid} ready at {base}")
-        yield Server(base, popen.pid, popen)
+        for popen, base, t in zip(popens, bases, tags, strict=True):
+            wait_ready(popen, base, out / f"{t}.log")
+            log(f"{t}: ionet serve pid {popen.pid} ready at {base}")
+        processes = {f"server{k}": p.pid for k, p in enumerate(popens)}
+        if n == 1:
+            yield Server(bases[0], popens[0].pid, popens[0], bases, processes)
+        else:
+            with nginx([b.removeprefix("http://") for b in bases], out / "nginx") as (front, ng):
+                yield Server(front, popens[0].pid, popens[0], bases, {**processes, "nginx": ng.pid})
     finally:
-        if popen.poll() is None:
-            popen.send_signal(signal.SIGINT)  # graceful: lets cProfile write its output
+        for popen in popens:
+            if popen.poll() is None:
+                popen.send_signal(signal.SIGINT)  # graceful: lets cProfile write its output
+        for popen in popens:
             try:
                 popen.wait(30)
             except subprocess.TimeoutExpired:
@@ -128,11 +160,11 @@ def start_server(
                 popen.wait(10)
 
 
-def wait_idle(base: str, timeout: float = 60.0) -> None:
-    """Until the previous step's sessions are gone (ionet_sessions == 0)."""
+def wait_idle(server: Server, timeout: float = 60.0) -> None:
+    """Until the previous step's sessions are gone (ionet_sessions == 0 on every replica)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if scrape(base).get(("ionet_sessions", ()), 1.0) == 0.0:
+        if server.scrape().get(("ionet_sessions", ()), 1.0) == 0.0:
             return
         time.sleep(0.5)
     log(f"warning: sessions still open after {timeout:.0f} s")

@@ -14,11 +14,11 @@ import numpy as np
 
 from benchmarks import generators
 from benchmarks.ceiling import Ceiling
-from benchmarks.procstat import CpuMeter, rss_bytes
+from benchmarks.procstat import CpuMeter
 from benchmarks.profiling import Profiler
 from benchmarks.progress import log
 from benchmarks.server import Server, wait_idle
-from benchmarks.server_metrics import delta, histogram_quantile, scrape
+from benchmarks.server_metrics import delta, histogram_quantile
 
 
 @dataclass
@@ -96,22 +96,23 @@ def run_step(
 ) -> Step:
     """N real-time devices (tag `device`) and, from the first generator, `extra` device specs
     (their own tags, e.g. a fast sender) and `attacks` (benchmarks.loadgen)."""
-    wait_idle(server.base)
-    rss_before = rss_bytes(server.pid) / 2**20 if server.pid else math.nan
+    wait_idle(server)
+    rss_before = server.rss_mb()
     ws_url = "ws" + server.base.removeprefix("http") + "/v1/stream"
     ramp = 3.0 + n / 40.0
     t0 = time.monotonic() + ramp
     gens = generators.launch(args, ws_url, sources_npz, n_sources, n, work, t0, extra, attacks)
-    meter = CpuMeter({"server": server.pid or 0, **{f"gen{g}": p.pid for g, p in enumerate(gens)}})
+    meter = CpuMeter({**server.processes, **{f"gen{g}": p.pid for g, p in enumerate(gens)}})
     time.sleep(max(0.0, t0 + args.warmup - time.monotonic()))
-    before = scrape(server.base)
+    before = server.scrape()
     meter.start()
     if profiler is not None:
         profiler.start(server, args.measure)
     time.sleep(args.measure)
     cpu = meter.stop()
-    after = scrape(server.base)
-    rss = rss_bytes(server.pid) / 2**20 if server.pid else math.nan
+    server_cpu = sum(cpu[name] for name in server.processes)
+    after = server.scrape()
+    rss = server.rss_mb()
     if profiler is not None:
         profiler.wait()
     results = generators.results(gens, n, work, ramp + args.warmup + args.measure + 60)
@@ -132,12 +133,12 @@ def run_step(
         others=figures,
         attacks={k: v for r in results for k, v in r.get("attacks", {}).items()},
         server_rss_before_mb=rss_before,
-        server_cpu=cpu["server"],
+        server_cpu=server_cpu,
         loadgen_cpu=sum(v for k, v in cpu.items() if k.startswith("gen")),
         machine_cpu=cpu["machine"],
         other_cpu=max(
             0.0,
-            cpu["machine"] - cpu["server"] - sum(v for k, v in cpu.items() if k.startswith("gen")),
+            cpu["machine"] - server_cpu - sum(v for k, v in cpu.items() if k.startswith("gen")),
         ),
         server_rss_mb=rss,
         server_p99_ms=1000 * histogram_quantile(0.99, before, after, "ionet_pose_latency_seconds"),

@@ -56,6 +56,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--p99-ms", type=float, default=50.0, help="latency budget (50)")
     p.add_argument("--min-rate", type=float, default=9.5, help="poses/s every device needs")
     p.add_argument("--gen-procs", type=int, default=1, help="load-generator processes (1)")
+    p.add_argument("--replicas", type=int, default=1,
+                   help="ionet serve processes behind nginx (deploy/nginx/ionet.conf); 1: "
+                        "the one process, no nginx (1)")  # fmt: skip
     p.add_argument("--attachment", default="auto", help="hello attachment (auto)")
     p.add_argument("--precision", choices=["fp32", "int8"], help="IONET_PRECISION")
     p.add_argument("--batch-size", type=int, help="IONET_BATCH_SIZE")
