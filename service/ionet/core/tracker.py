@@ -80,6 +80,9 @@ class Drops:
         )
 
 
+NO_DROPS = Drops()
+
+
 class Tracker:
     """One device's state: small and serialisable (`state_dict` / `from_state`)."""
 
@@ -123,7 +126,7 @@ class Tracker:
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
         self._models: dict[str, str] = {}  # attachment -> model name, asked once each
-        self._taken = Drops()  # the totals as of the last take_drops
+        self._taken = astuple(NO_DROPS)  # the totals as of the last take_drops
 
     def set_attachment(self, value: str) -> None:
         """ "auto" returns to detection; any attachment overrides it from the next window."""
@@ -147,9 +150,13 @@ class Tracker:
 
     def take_drops(self) -> Drops:
         """What was dropped (and the gaps and switches) since the previous call."""
-        now = Drops.of(self.counters)
+        r = self.resampler
+        now = (r.dropped_duplicate, r.dropped_out_of_order, r.dropped_nonfinite, r.gaps_sparse,
+               self.detector.switches)  # fmt: skip
+        if now == self._taken:
+            return NO_DROPS  # the usual frame: nothing to build
         taken, self._taken = self._taken, now
-        return Drops(*(a - b for a, b in zip(astuple(now), astuple(taken), strict=True)))
+        return Drops(*(a - b for a, b in zip(now, taken, strict=True)))
 
     def _model_for(self, attachment: str) -> str:
         name = self._models.get(attachment)
@@ -293,7 +300,7 @@ class Tracker:
         tr._append(tail, bias)
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
-        tr._taken = Drops.of(tr.counters)
+        tr._taken = astuple(Drops.of(tr.counters))
         return tr
 
 

@@ -100,11 +100,9 @@ _MODELS: dict[str, type[BaseModel]] = {
 def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX. NaN and ±inf are not
     such values: the tracker drops and counts those rows as `non_finite`."""
-    with np.errstate(invalid="ignore"):
-        huge_t = np.isfinite(t) & (np.abs(t) > T_MAX)
-        a = np.abs(x)
-        huge_x = (np.isfinite(a) & (a > _LIMITS)).any(axis=1)
-    return huge_t | huge_x
+    # NaN compares False without a warning; inf is excluded by name.
+    at, a = np.abs(t), np.abs(x)
+    return ((at > T_MAX) & (at != np.inf)) | ((a > _LIMITS) & (a != np.inf)).any(axis=1)
 
 
 _LIMITS = np.array([ACC_MAX] * 3 + [GYRO_MAX] * 3)
