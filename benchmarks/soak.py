@@ -22,7 +22,6 @@ import argparse
 import asyncio
 import contextlib
 import json
-import re
 import shutil
 import signal
 import subprocess
@@ -34,12 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.cluster import nginx_conf
 from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
 from benchmarks.server import HOST, ROOT, free_port, spawn, wait_ready
 from ionet_client import ResumingStream
-
-NGINX_CONF = ROOT / "deploy" / "nginx" / "ionet.conf"
 
 
 @dataclass
@@ -81,24 +79,6 @@ def process(cmd: list[str], log_path: Path) -> Iterator[subprocess.Popen[bytes]]
     finally:
         popen.terminate()
         popen.wait(10)
-
-
-def nginx_conf(work: Path, port: int, upstreams: list[int]) -> Path:
-    """deploy/nginx/ionet.conf with these ports, in a main config rooted in `work`."""
-    site = NGINX_CONF.read_text()
-    params = re.search(r"    server 127\.0\.0\.1:\d+ ([^\n]*)\n", site)
-    if params is None:
-        raise ValueError(f"{NGINX_CONF} lost its upstream servers")
-    servers = "".join(f"    server {HOST}:{u} {params[1]}\n" for u in upstreams)
-    site = re.sub(r"(    server 127\.0\.0\.1:\d+ [^\n]*\n)+", servers, site)
-    site = site.replace("listen 127.0.0.1:8080;", f"listen {HOST}:{port};")
-    (work / "tmp").mkdir(exist_ok=True)
-    conf = work / "nginx.conf"
-    conf.write_text(f"pid {work}/nginx.pid;\nerror_log {work}/nginx-error.log warn;\n"
-                    "events { worker_connections 4096; }\n"
-                    f"http {{\n access_log off;\n client_body_temp_path {work}/tmp;\n"
-                    f" proxy_temp_path {work}/tmp;\n{site}\n}}\n")  # fmt: skip
-    return conf
 
 
 @dataclass
@@ -219,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
            "IONET_MAX_SESSIONS_PER_CLIENT": str(args.devices + 1)}  # fmt: skip
     replicas = [Replica(free_port(), out / f"replica-{k}.log", env) for k in range(args.replicas)]
     nginx = shutil.which("nginx") or "/usr/sbin/nginx"
-    conf = nginx_conf(out, front, [r.port for r in replicas])
+    conf = out / "nginx.conf"
+    (out / "tmp").mkdir(exist_ok=True)
+    conf.write_text(nginx_conf([f"{HOST}:{r.port}" for r in replicas], front, out))
     with process(redis_cmd, out / "redis.log"), \
             process([nginx, "-p", str(out), "-c", str(conf), "-g", "daemon off;"],
                     out / "nginx.log"):  # fmt: skip
