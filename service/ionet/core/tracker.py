@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections import Counter, defaultdict
 from collections.abc import Mapping
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -126,7 +126,7 @@ class Tracker:
         self._issued = 0  # jobs handed out
         self._completed = 0  # jobs integrated
         self._models: dict[str, str] = {}  # attachment -> model name, asked once each
-        self._taken = astuple(NO_DROPS)  # the totals as of the last take_drops
+        self._taken = self._drop_totals()  # as of the last take_drops
 
     def set_attachment(self, value: str) -> None:
         """ "auto" returns to detection; any attachment overrides it from the next window."""
@@ -148,11 +148,15 @@ class Tracker:
             "bias_updates": self.bias.updates,
         }
 
+    def _drop_totals(self) -> tuple[int, ...]:
+        """The counts behind `Drops`, in its field order."""
+        r = self.resampler
+        return (r.dropped_duplicate, r.dropped_out_of_order, r.dropped_nonfinite, r.gaps_sparse,
+                self.detector.switches)  # fmt: skip
+
     def take_drops(self) -> Drops:
         """What was dropped (and the gaps and switches) since the previous call."""
-        r = self.resampler
-        now = (r.dropped_duplicate, r.dropped_out_of_order, r.dropped_nonfinite, r.gaps_sparse,
-               self.detector.switches)  # fmt: skip
+        now = self._drop_totals()
         if now == self._taken:
             return NO_DROPS  # the usual frame: nothing to build
         taken, self._taken = self._taken, now
@@ -300,7 +304,7 @@ class Tracker:
         tr._append(tail, bias)
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
-        tr._taken = astuple(Drops.of(tr.counters))
+        tr._taken = tr._drop_totals()
         return tr
 
 
