@@ -20,7 +20,7 @@ from pathlib import Path
 import httpx
 
 from benchmarks.progress import log
-from benchmarks.server import HOST, ROOT, free_port
+from benchmarks.server import HOST, ROOT, free_port, wait_or_kill
 
 CONF = ROOT / "deploy" / "nginx" / "ionet.conf"
 READY_S = 20.0
@@ -76,7 +76,4 @@ def nginx(upstreams: list[str], workdir: Path) -> Iterator[tuple[str, subprocess
         yield base, popen
     finally:
         popen.terminate()
-        try:
-            popen.wait(10)
-        except subprocess.TimeoutExpired:
-            popen.kill()
+        wait_or_kill(popen, 10)

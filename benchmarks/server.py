@@ -125,6 +125,15 @@ def wait_ready(popen: subprocess.Popen[bytes], base: str, log_path: Path) -> Non
         time.sleep(0.25)
 
 
+def wait_or_kill(popen: subprocess.Popen[bytes], grace_s: float) -> None:
+    """Wait up to `grace_s` for a process asked to end, then kill it."""
+    try:
+        popen.wait(grace_s)
+    except subprocess.TimeoutExpired:
+        popen.kill()
+        popen.wait(10)
+
+
 @contextlib.contextmanager
 def start_server(
     args: argparse.Namespace, out: Path, prefix: list[str] | None = None, tag: str = "server"
@@ -153,11 +162,7 @@ def start_server(
             if popen.poll() is None:
                 popen.send_signal(signal.SIGINT)  # graceful: lets cProfile write its output
         for popen in popens:
-            try:
-                popen.wait(30)
-            except subprocess.TimeoutExpired:
-                popen.kill()
-                popen.wait(10)
+            wait_or_kill(popen, 30)
 
 
 def wait_idle(server: Server, timeout: float = 60.0) -> None:
