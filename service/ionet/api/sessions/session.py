@@ -131,7 +131,7 @@ class Session:
     def report(self, err: ApiError) -> None:
         """Count an error and tell the client; the session goes on."""
         self.metrics.errors.labels(code=err.code).inc()
-        frame: dict[str, object] = {"type": "error", "code": err.code, "message": err.message}
+        frame: dict[str, object] = {"type": "error", **err.body()}
         if isinstance(err, FrameError):
             if err.seq is not None:
                 frame["seq"] = err.seq
