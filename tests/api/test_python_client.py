@@ -55,6 +55,27 @@ def test_sync_stream_equals_sync_and_async_rest(server: Server) -> None:
     assert streamed == sync_poses == asyncio.run(go())
 
 
+def test_device_poses_are_the_streamed_poses(server: Server) -> None:
+    rows = walk("handheld", 4.0, seed=22).tolist()
+    with connect_sync(server.ws, "polled-phone.1", attachment="handheld") as client:
+        streamed = stream_sync(client, rows)
+    with RestClient(server.http) as rest:
+        logged = rest.device_poses("polled-phone.1")
+        assert logged["device_id"] == "polled-phone.1" and logged["evicted"] == 0
+        assert logged["poses"] == streamed
+        later = rest.device_poses("polled-phone.1", since=streamed[-6]["t"])["poses"]
+        assert later == streamed[-5:]
+        with pytest.raises(TrajectoryError) as err:
+            rest.device_poses("never-streamed")
+        assert (err.value.status, err.value.code) == (404, "unknown_device")
+
+    async def go() -> list[Pose]:
+        async with AsyncRestClient(server.http) as rest:
+            return (await rest.device_poses("polled-phone.1", since=streamed[-3]["t"]))["poses"]
+
+    assert asyncio.run(go()) == streamed[-2:]
+
+
 def test_rest_refusal_is_a_trajectory_error(server: Server) -> None:
     with RestClient(server.http) as rest, pytest.raises(TrajectoryError) as err:
         rest.trajectory(walk("handheld", 1.0).tolist(), attachment="car")

@@ -12,6 +12,7 @@ from ionet_client.errors import (
     TrajectoryError,
 )
 from ionet_client.messages import (
+    DevicePoses,
     Dropped,
     End,
     Error,
@@ -34,6 +35,7 @@ __all__ = [
     "NO_RETRY",
     "AsyncRestClient",
     "Backoff",
+    "DevicePoses",
     "Dropped",
     "End",
     "Error",

@@ -85,6 +85,15 @@ class Trajectory(TypedDict):
     counters: dict[str, int]
 
 
+class DevicePoses(TypedDict):
+    """The answer of `GET /v1/devices/{device_id}/poses`."""
+
+    device_id: str
+    session: str
+    poses: list[Pose]
+    evicted: int  # poses that fell off the device's hour of history
+
+
 def parse(raw: str | bytes) -> ServerMessage:
     """One server frame. The server's JSON is trusted to match the protocol's shapes."""
     msg: ServerMessage = json.loads(raw)

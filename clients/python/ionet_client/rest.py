@@ -10,12 +10,13 @@ import asyncio
 import time
 from types import TracebackType
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 
 from ionet_client.backoff import Backoff
 from ionet_client.errors import ServiceUnavailable, TrajectoryError
-from ionet_client.messages import Trajectory
+from ionet_client.messages import DevicePoses, Trajectory
 from ionet_client.stream import Initial
 from ionet_client.wire import Rows, rows_of
 
@@ -29,6 +30,10 @@ def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
         "attachment": attachment,
         "initial": {"x": x, "y": y, "psi": psi},
     }
+
+
+def _since(since: float | None) -> dict[str, float]:
+    return {} if since is None else {"since": since}
 
 
 def _headers(token: str | None) -> dict[str, str]:
@@ -73,6 +78,13 @@ class RestClient:
         """Poses, segments, model and counters for rows [t, ax, ay, az, gx, gy, gz]."""
         body = _body(samples, attachment, initial)
         result: Trajectory = _answer(self._request("POST", "/v1/trajectory", json=body))
+        return result
+
+    def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
+        """A device's current session's poses (after `since`, a pose time [s]), whichever
+        way it streams (`GET /v1/devices/{device_id}/poses`; scope `watch` or `rest`)."""
+        path = f"/v1/devices/{quote(device_id, safe='')}/poses"
+        result: DevicePoses = _answer(self._request("GET", path, params=_since(since)))
         return result
 
     def models(self) -> dict[str, Any]:
@@ -134,6 +146,11 @@ class AsyncRestClient:
     ) -> Trajectory:
         body = _body(samples, attachment, initial)
         result: Trajectory = _answer(await self._request("POST", "/v1/trajectory", json=body))
+        return result
+
+    async def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
+        path = f"/v1/devices/{quote(device_id, safe='')}/poses"
+        result: DevicePoses = _answer(await self._request("GET", path, params=_since(since)))
         return result
 
     async def models(self) -> dict[str, Any]:
