@@ -91,6 +91,20 @@ def test_openapi_documents_trajectory_bodies(server: Server) -> None:
     assert {"200", "400", "413", "415", "422", "503"} <= set(op["responses"])
 
 
+def test_openapi_lists_the_token_refusals_of_every_http_endpoint(server: Server) -> None:
+    paths = server.get("/openapi.json").json()["paths"]
+    for path, method in [("/v1/trajectory", "post"), ("/v1/models", "get"),
+                         ("/v1/devices/{device_id}/poses", "get"),
+                         ("/v1/ingest/sensor-logger", "post")]:  # fmt: skip
+        answers = paths[path][method]["responses"]
+        assert "no_token" in answers["401"]["description"], path
+        assert "wrong_scope" in answers["403"]["description"], path
+    assert (
+        "unknown_device"
+        in paths["/v1/devices/{device_id}/poses"]["get"]["responses"]["404"]["description"]
+    )
+
+
 def test_models_failing_to_load_make_the_server_unhealthy(tmp_path: Path) -> None:
     (tmp_path / "manifest.json").write_text("{")  # there, but broken: found only when loading
     with serve(tmp_path / "ionet.log", "--models", str(tmp_path), ready="/openapi.json") as srv:

@@ -3,12 +3,35 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
 from starlette.status import HTTP_401_UNAUTHORIZED
 
-from ionet.api.errors import ApiError
+from ionet.api.errors import TABLE, ApiError, Code
 from ionet.api.metrics import Metrics
+
+# Every endpoint that checks a token may answer these (when IONET_AUTH_SECRET is set).
+AUTH_CODES = (Code.NO_TOKEN, Code.BAD_TOKEN, Code.TOKEN_EXPIRED, Code.WRONG_DEVICE,
+              Code.WRONG_SCOPE)  # fmt: skip
+
+
+class ErrorBody(BaseModel):
+    code: str
+    message: str
+    retry_after_s: float | None = Field(None, description="on a refusal that passes with time")
+
+
+def error_responses(*codes: Code) -> dict[int | str, dict[str, Any]]:
+    """An endpoint's error answers for its OpenAPI `responses`: per status, its codes."""
+    return {
+        status: {
+            "model": ErrorBody,
+            "description": " | ".join(c for c in codes if TABLE[c].status == status),
+        }
+        for status in sorted({TABLE[c].status for c in codes})
+    }
 
 
 def http_error(metrics: Metrics, err: ApiError) -> JSONResponse:

@@ -15,6 +15,7 @@ from fastapi.responses import JSONResponse
 
 from ionet.api.auth import Scope, authorized, require
 from ionet.api.errors import ApiError, Code
+from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox
@@ -40,6 +41,7 @@ def _since(value: str | None) -> float | None:
 @router.get(
     "/v1/devices/{device_id}/poses",
     summary="Poses of a device's current session",
+    responses=error_responses(*AUTH_CODES, Code.UNKNOWN_DEVICE, Code.BAD_PARAMETER),
     dependencies=[Depends(require(READ_POSES))],
 )
 async def poses(request: Request, device_id: str) -> JSONResponse:

@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse
 from ionet.api.auth import Scope, authorize, check_device
 from ionet.api.drops import MALFORMED
 from ionet.api.errors import ApiError, Code
+from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.ingest.convention import FRAMES
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.sensor_logger import PushError, convert, parse
@@ -19,11 +20,17 @@ from ionet.api.service import Service
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
+# What a push may answer, for the OpenAPI schema (starting its session: not ready, overloaded).
+ERRORS = error_responses(
+    *AUTH_CODES, Code.BAD_JSON, Code.BAD_SAMPLES, Code.BAD_PARAMETER, Code.BAD_DEVICE_ID,
+    Code.TOO_LARGE, Code.NOT_READY, Code.OVERLOADED,
+)  # fmt: skip
 
 
 @router.post(
     "/v1/ingest/sensor-logger",
     summary="Samples pushed by the Sensor Logger app (poses: GET /v1/devices/{id}/poses)",
+    responses=ERRORS,
 )
 async def sensor_logger(request: Request) -> JSONResponse:
     service: Service = request.app.state.service

@@ -9,26 +9,20 @@ from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from ionet.api.auth import Scope, require
-from ionet.api.errors import TABLE, ApiError, Code
-from ionet.api.rest.schemas import ErrorBody, TrajectoryRequest, TrajectoryResponse, inline_refs
+from ionet.api.errors import ApiError, Code
+from ionet.api.errors_http import AUTH_CODES, error_responses
+from ionet.api.rest.schemas import TrajectoryRequest, TrajectoryResponse, inline_refs
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
 
 router = APIRouter()
 
 # What /v1/models and /v1/trajectory may answer, for the OpenAPI schema (statuses: errors.py).
-REST_CODES = (
-    Code.BAD_JSON, Code.BAD_SAMPLES, Code.NO_TOKEN, Code.BAD_TOKEN, Code.TOKEN_EXPIRED,
-    Code.WRONG_DEVICE, Code.WRONG_SCOPE, Code.BAD_ORIGIN, Code.BAD_ATTACHMENT, Code.BAD_INITIAL,
-    Code.TOO_LARGE, Code.UNSUPPORTED_MEDIA_TYPE, Code.NOT_READY, Code.OVERLOADED,
+ERRORS = error_responses(
+    Code.BAD_JSON, Code.BAD_SAMPLES, *AUTH_CODES, Code.BAD_ORIGIN, Code.BAD_ATTACHMENT,
+    Code.BAD_INITIAL, Code.TOO_LARGE, Code.UNSUPPORTED_MEDIA_TYPE, Code.NOT_READY,
+    Code.OVERLOADED,
 )  # fmt: skip
-ERRORS: dict[int | str, dict[str, Any]] = {
-    status: {
-        "model": ErrorBody,
-        "description": " | ".join(c for c in REST_CODES if TABLE[c].status == status),
-    }
-    for status in sorted({TABLE[c].status for c in REST_CODES})
-}
 # Every /v1 HTTP endpoint: a token with the `rest` scope (when IONET_AUTH_SECRET is set).
 REST_AUTH = [Depends(require(Scope.REST))]
 BODY = {

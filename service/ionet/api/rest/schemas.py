@@ -44,12 +44,6 @@ class TrajectoryResponse(BaseModel):
     counters: dict[str, int] = Field(description="samples used and dropped, windows, switches")
 
 
-class ErrorBody(BaseModel):
-    code: str
-    message: str
-    retry_after_s: float | None = Field(None, description="on a refusal that passes with time")
-
-
 def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:
     """`schema` with its `$defs` substituted in place: an OpenAPI requestBody cannot hold
     references local to a JSON Schema document."""
