@@ -74,9 +74,19 @@ def test_stride_network_reads_every_stride() -> None:
     )
 
 
-def test_exported_stride_model_serves_like_torch_and_is_batch_invariant(windows, tmp_path) -> None:
+def test_a_chunk_must_divide_the_window() -> None:
+    with pytest.raises(ValueError, match="does not divide"):
+        build_network("stride", chunk=30)
+
+
+@pytest.mark.parametrize(("hidden", "chunk"), [(96, 10), (64, 20)])
+def test_exported_stride_model_serves_like_torch_and_is_batch_invariant(
+    windows, tmp_path, hidden: int, chunk: int
+) -> None:
     torch.manual_seed(0)
-    net = build_network("stride").eval()
+    # Export rebuilds the network from the checkpoint's config: a size it ignored would not
+    # load these weights.
+    net = build_network("stride", hidden=hidden, chunk=chunk).eval()
     model = InGraph(net, SPEC).eval()
     path = tmp_path / "m.fp32.onnx"
     export_odometry(model, path, 200, 6)
@@ -95,9 +105,10 @@ def test_exported_stride_model_serves_like_torch_and_is_batch_invariant(windows,
         "threads": 1,
         "offset": 0,
         "network": "stride",
-        "hidden": 96,
+        "hidden": hidden,
         "dropout": 0.25,
         "embed": 64,
+        "chunk": chunk,
     }
     summary = {
         "config": cfg,

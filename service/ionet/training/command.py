@@ -17,10 +17,25 @@ from ionet.training.train import TrainConfig
 D = TrainConfig()  # the options' defaults are the config's: one source
 # The options that are TrainConfig fields of the same name.
 CONFIG_OPTIONS = (
-    "attachment", "frame", "heading", "labels", "augment", "offset", "network", "epochs",
+    "attachment", "frame", "heading", "labels", "augment", "offset", "network", "hidden",
+    "embed", "chunk", "epochs",
     "patience", "max_minutes", "batch", "train_stride", "lr", "kappa", "dropout",
     "weight_decay", "seed", "threads",
 )  # fmt: skip
+
+
+def add_shape_options(p: argparse.ArgumentParser) -> None:
+    """The network's size: LSTM units, and for `stride` its embedding and chunk."""
+    p.add_argument("--hidden", type=int, default=D.hidden, help="LSTM units (%(default)s)")
+    p.add_argument(
+        "--embed", type=int, default=D.embed, help="stride network: embedding (%(default)s)"
+    )
+    p.add_argument(
+        "--chunk",
+        type=int,
+        default=D.chunk,
+        help="stride network: samples per embedding, a divisor of 200 (%(default)s)",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -79,6 +94,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=D.network,
         help="ionet: the paper's Bi-LSTM over 200 samples; stride: over 20 stride embeddings",
     )
+    add_shape_options(p)
     p.add_argument("--epochs", type=int, default=D.epochs, help="most epochs (default %(default)s)")
     p.add_argument(
         "--patience",

@@ -13,6 +13,7 @@ from pathlib import Path
 from ionet.cli_errors import CommandError
 from ionet.core.folds import load_folds
 from ionet.core.readers import DEFAULT_DATA
+from ionet.training.command import add_shape_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -36,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="stride",
         help="as `ionet train --network` (default %(default)s)",
     )
+    add_shape_options(p)
     p.add_argument("--augment", default="all", help="as `ionet train --augment`")
     p.add_argument("--epochs", type=int, default=15, help="most epochs per fold")
     p.add_argument("--patience", type=int, default=4, help="early-stopping patience (epochs)")
@@ -78,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         attachment=JOINT,
         network=args.network,
+        hidden=args.hidden,
+        embed=args.embed,
+        chunk=args.chunk,
         augment=args.augment,
         epochs=args.epochs,
         patience=args.patience,

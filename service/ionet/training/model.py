@@ -38,11 +38,12 @@ class IONet(nn.Module):
 
 
 class StrideIONet(IONet):
-    """The same Bi-LSTM and head over 20 stride embeddings instead of 200 samples.
+    """The same Bi-LSTM and head over chunk embeddings instead of 200 samples.
 
-    Each 10-sample stride (10 x C values) is mapped by one linear layer to `embed` features,
-    so the recurrence runs 20 steps instead of 200: about a tenth of the paper network's cost
-    per window, at the same width and depth.
+    Each `stride`-sample chunk (stride x C values; 10 by default, the serving stride) is mapped
+    by one linear layer to `embed` features, so the recurrence runs window / stride steps
+    instead of 200: at 10, about a tenth of the paper network's cost per window at the same
+    width and depth.
     """
 
     def __init__(
@@ -55,6 +56,8 @@ class StrideIONet(IONet):
         embed: int = 64,
         window: int = 200,
     ) -> None:
+        if stride < 1 or window % stride:
+            raise ValueError(f"a chunk of {stride} samples does not divide {window} samples")
         super().__init__(embed, hidden, layers, dropout)
         self.stride, self.channels, self.steps = stride, channels, window // stride
         self.embed = nn.Linear(stride * channels, embed)
@@ -66,11 +69,16 @@ class StrideIONet(IONet):
 
 
 def build_network(
-    network: str, hidden: int = 96, layers: int = 2, dropout: float = 0.25, embed: int = 64
+    network: str,
+    hidden: int = 96,
+    layers: int = 2,
+    dropout: float = 0.25,
+    embed: int = 64,
+    chunk: int = 10,
 ) -> IONet:
     """The network named in a run's config (`TrainConfig.network`)."""
     if network == "ionet":
         return IONet(6, hidden, layers, dropout)
     if network == "stride":
-        return StrideIONet(6, hidden, layers, dropout, embed=embed)
+        return StrideIONet(6, hidden, layers, dropout, stride=chunk, embed=embed)
     raise ValueError(f"unknown network {network!r}; one of {NETWORKS}")

@@ -59,6 +59,7 @@ class TrainConfig:
     # "stride": the same Bi-LSTM over 20 stride embeddings, pre-processing inside the graph.
     network: str = "ionet"
     embed: int = 64
+    chunk: int = 10  # samples per embedding of the stride network (window / chunk LSTM steps)
     hidden: int = 96
     layers: int = 2
     dropout: float = 0.25
@@ -154,7 +155,7 @@ def fit(
     spec = spec_for(cfg, train, rng)
     augment = Augment.parse(cfg.augment)
     sampler = Sampler(train, cfg.labels, cfg.train_stride, augment, cfg.offset)
-    net = build_network(cfg.network, cfg.hidden, cfg.layers, cfg.dropout, cfg.embed)
+    net = build_network(cfg.network, cfg.hidden, cfg.layers, cfg.dropout, cfg.embed, cfg.chunk)
     init_head_bias(net, train, cfg.labels, spec)
     model = servable(net, spec)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -255,6 +256,7 @@ def load_checkpoint(run_dir: Path) -> tuple[Servable, dict[str, Any]]:
         cfg["layers"],
         cfg["dropout"],
         cfg.get("embed", 64),
+        cfg.get("chunk", 10),
     )
     net.load_state_dict(ckpt["state_dict"])
     return servable(net, FeatureSpec.from_dict(ckpt["summary"]["spec"])).eval(), ckpt["summary"]
