@@ -145,3 +145,8 @@ class ApiError(Exception):
         if self.retry_after_s is not None:
             out["retry_after_s"] = self.retry_after_s
         return out
+
+
+def draining() -> ApiError:
+    """What a stream is told while this server stops: at its hello, and as its last frame."""
+    return ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")

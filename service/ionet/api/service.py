@@ -12,7 +12,7 @@ from typing import Any
 
 from ionet.api.batching import Batcher
 from ionet.api.drops import DROP_REASONS, count_drops
-from ionet.api.errors import ApiError, Code
+from ionet.api.errors import ApiError, Code, draining
 from ionet.api.metrics import Metrics
 from ionet.api.rest.pool import RestPool
 from ionet.api.sessions.fairness import WindowBucket
@@ -95,7 +95,7 @@ class Service:
         A device reconnecting replaces its own session, so it is never refused for capacity."""
         s = self.settings
         if self.draining:
-            return ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")
+            return draining()
         if not self.ready:
             return ApiError(Code.NOT_READY, self.failure or "models loading", s.retry_after_s)
         cap = s.max_sessions_per_client

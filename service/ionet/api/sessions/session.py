@@ -26,7 +26,7 @@ from starlette.status import WS_1000_NORMAL_CLOSURE
 
 from ionet.api.batching import Batcher
 from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
-from ionet.api.errors import ApiError, Code
+from ionet.api.errors import ApiError, Code, draining
 from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
 from ionet.api.sessions.fairness import WindowBucket
@@ -309,7 +309,7 @@ class Session:
         it too, and is the one to go by)."""
         self.draining = True
         await self.checkpoint()
-        err = ApiError(Code.DRAINING, "the server is restarting: reconnect and resume")
+        err = draining()
         final = {"type": "error", "code": err.code, "resume_t": self.saved_t,
                  "message": err.message}  # fmt: skip
         self.metrics.errors.labels(code=err.code).inc()
