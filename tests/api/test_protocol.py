@@ -15,6 +15,7 @@ from ionet.api.wire.protocol import (
     Hello,
     Imu,
     SetAttachment,
+    out_of_range,
     parse_binary,
     parse_text,
 )
@@ -104,3 +105,26 @@ def test_json_frame_keeps_float64() -> None:
     t = 1.0 + 1e-12
     (row,) = json.loads(json_frame(0, np.array([[t, 1 / 3, 0, 0, 0, 0, 0]])))["samples"]
     assert row[0] == t and row[1] == 1 / 3
+
+
+@pytest.mark.parametrize(
+    ("row", "column", "value", "flagged"),
+    [
+        (None, 0, 0.0, None),  # every value within its limit
+        (2, 3, np.nan, None),  # non-finite: the tracker's to count, not a range error
+        (2, 4, -np.inf, None),
+        (1, 0, 2e10, [1]),  # a time beyond T_MAX
+        (3, 1, 1001.0, [3]),  # an acceleration beyond ACC_MAX
+        (0, 6, -101.0, [0]),  # a rotation rate beyond GYRO_MAX
+    ],
+)
+def test_out_of_range_flags_finite_values_beyond_the_limits(
+    row: int | None, column: int, value: float, flagged: list[int] | None
+) -> None:
+    rows = np.tile(ROWS[0], (5, 1))
+    rows[:, 0] = np.arange(5) / 100
+    if row is not None:
+        rows[row, column] = value
+    rows[4, 5] = np.nan  # a NaN elsewhere neither hides a bad row nor makes one
+    bad = out_of_range(rows[:, 0], rows[:, 1:])
+    assert (None if bad is None else np.flatnonzero(bad).tolist()) == flagged

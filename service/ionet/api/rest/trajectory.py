@@ -63,7 +63,7 @@ def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Trajecto
     """
     job = _parse_job(body, content_type, query)
     bad = out_of_range(job.t, job.x)
-    if bad.any():
+    if bad is not None:
         raise ApiError(Code.BAD_SAMPLES, f"row {int(bad.argmax())} is beyond {range_text()}")
     return job
 

@@ -181,7 +181,7 @@ class Session:
         self.metrics.samples.inc(len(imu.t))
         t, x = imu.t, imu.x
         bad = out_of_range(t, x)
-        if bad.any():
+        if bad is not None:
             n = int(bad.sum())
             self.metrics.samples_dropped.labels(reason=OUT_OF_RANGE).inc(n)
             what = f"{n} sample(s) of seq {imu.seq} dropped: beyond {range_text()}"

@@ -97,12 +97,18 @@ _MODELS: dict[str, type[BaseModel]] = {
 }  # fmt: skip
 
 
-def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX. NaN and ±inf are not
-    such values: the tracker drops and counts those rows as `non_finite`."""
-    # NaN compares False without a warning; inf is excluded by name.
+def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray | None:
+    """Rows [N] holding a finite value beyond T_MAX, ACC_MAX or GYRO_MAX, or None where no row
+    does. NaN and ±inf are not such values: the tracker drops and counts those rows as
+    `non_finite`."""
     at, a = np.abs(t), np.abs(x)
-    return ((at > T_MAX) & (at != np.inf)) | ((a > _LIMITS) & (a != np.inf)).any(axis=1)
+    # The usual frame, in few numpy calls (each is most of a 10-row frame's cost): every value
+    # within its limit. NaN compares False, so a frame holding one takes the full test.
+    if (at <= T_MAX).all() and (a <= _LIMITS).all():
+        return None
+    # NaN compares False without a warning; inf is excluded by name.
+    bad = ((at > T_MAX) & (at != np.inf)) | ((a > _LIMITS) & (a != np.inf)).any(axis=1)
+    return bad if bad.any() else None
 
 
 _LIMITS = np.array([ACC_MAX] * 3 + [GYRO_MAX] * 3)
