@@ -54,6 +54,7 @@ def nginx(upstreams: list[str], workdir: Path) -> Iterator[tuple[str, subprocess
     exe = shutil.which("nginx") or "/usr/sbin/nginx"
     if not Path(exe).exists():
         raise RuntimeError("--replicas needs nginx (Debian: apt-get install nginx)")
+    workdir = workdir.resolve()  # nginx reads relative paths against its prefix (-p)
     (workdir / "tmp").mkdir(parents=True, exist_ok=True)
     port = free_port()
     conf = workdir / "nginx.conf"
