@@ -36,7 +36,7 @@ import numpy as np
 from benchmarks.cluster import nginx_conf
 from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
-from benchmarks.server import HOST, ROOT, free_port, spawn, wait_ready
+from benchmarks.server import HOST, ROOT, free_port, spawn, wait_or_kill, wait_ready
 from ionet_client import ResumingStream
 
 
@@ -78,7 +78,7 @@ def process(cmd: list[str], log_path: Path) -> Iterator[subprocess.Popen[bytes]]
         yield popen
     finally:
         popen.terminate()
-        popen.wait(10)
+        wait_or_kill(popen, 10)  # one that ignores SIGTERM must not outlive the soak
 
 
 @dataclass
