@@ -5,14 +5,14 @@ from __future__ import annotations
 import subprocess
 import sys
 
-# Any `import torch` now fails, as where torch is not installed. (Not sys.modules["torch"] =
+# Any `import torch` now fails as it does where torch is not installed. (Not sys.modules["torch"] =
 # None: scipy takes a present key for an imported torch.)
 BLOCK_TORCH = """
 import sys
 class _NoTorch:
     def find_spec(self, name, path=None, target=None):
         if name.split(".")[0] == "torch":
-            raise ImportError("torch is not available at run time")
+            raise ModuleNotFoundError("No module named 'torch'", name="torch")
 sys.meta_path.insert(0, _NoTorch())
 """
 
@@ -59,3 +59,13 @@ def test_rest_worker_runs_without_torch() -> None:
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "29"
+
+
+def test_training_commands_without_torch_name_the_extra() -> None:
+    for command in ("train --help", "crossval --out runs/x"):
+        argv = ["ionet", *command.split()]
+        out = run_blocked(f"import sys\nfrom ionet.cli import main\nsys.exit(main({argv[1:]!r}))")
+        assert out.returncode == 1, (command, out.stderr)
+        assert out.stderr.strip().splitlines() == [
+            f"ionet {argv[1]}: error: needs the train extra: pip install 'ionet[train]'"
+        ]

@@ -47,7 +47,13 @@ def build_parser(argv: list[str]) -> Parser:
     chosen = chosen_command(argv)
     for name, (module, summary) in COMMANDS.items():
         if name == chosen:
-            importlib.import_module(module).register(sub)
+            try:
+                command = importlib.import_module(module)
+            except ModuleNotFoundError as err:
+                if err.name != "torch":
+                    raise
+                raise CommandError("needs the train extra: pip install 'ionet[train]'") from None
+            command.register(sub)
         else:
             sub.add_parser(name, help=summary)
     return parser
