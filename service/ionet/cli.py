@@ -8,7 +8,7 @@ import sys
 from typing import NoReturn
 
 from ionet import __version__
-from ionet.cli_errors import CommandError
+from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
 
 # Imported lazily so `ionet serve` never loads torch and `ionet train` never loads the web stack;
 # the line beside each is what the top-level help shows.
@@ -52,7 +52,7 @@ def build_parser(argv: list[str]) -> Parser:
             except ModuleNotFoundError as err:
                 if err.name != "torch":
                     raise
-                raise CommandError("needs the train extra: pip install 'ionet[train]'") from None
+                raise CommandError(NEEDS_TRAIN_EXTRA) from None
             command.register(sub)
         else:
             sub.add_parser(name, help=summary)

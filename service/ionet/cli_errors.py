@@ -13,6 +13,10 @@ class CommandError(Exception):
     """A mistake the user can fix; the message says what was wrong and what to do instead."""
 
 
+# What a training command says where torch is not installed.
+NEEDS_TRAIN_EXTRA = "needs the train extra: pip install 'ionet[train]'"
+
+
 def read_recordings(path: Path) -> list[Recording]:
     """`find_recordings(path)`, with a missing path or an unreadable file as a CommandError."""
     from ionet.core.readers import find_recordings

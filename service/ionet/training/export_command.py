@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ionet.cli_errors import CommandError
+from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
 from ionet.core.bias import DETECTORS
 from ionet.core.features import FeatureSpec
 from ionet.core.integrate import integrate
@@ -219,7 +219,7 @@ def stream_vs_batch(model: OdometryModel, track: Track) -> float:
 def check_inputs(args: argparse.Namespace) -> None:
     """Every named run exists (checked before --out is touched) and torch is installed."""
     if importlib.util.find_spec("torch") is None:
-        raise CommandError("ionet export needs the train extra: pip install 'ionet[train]'")
+        raise CommandError(f"ionet export {NEEDS_TRAIN_EXTRA}")
     from ionet.training import classifier, train
 
     for text in [*args.model, *args.reference]:
