@@ -68,7 +68,7 @@ async def open_stream(
     delays = backoff.delays()
     # The server reads a stream sending faster than real time at its own pace, and our pong
     # waits behind the frames we sent before it: a late pong is no sign of a dead server.
-    options = {"compression": None, "ping_timeout": None, **ws_options}
+    options: dict[str, Any] = {"compression": None, "ping_timeout": None, **ws_options}
     while True:
         hint = 0.0  # the wait an `overloaded` refusal asks for
         try:

@@ -55,7 +55,7 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[Cell]]) -> str:
 def sequence_table(records: Sequence[Record]) -> str:
     """One row per (sequence, method) with every metric."""
     header = ["sequence", "attachment", "method", "duration_s", "path_m", *METRICS]
-    rows = [
+    rows: list[list[Cell]] = [
         [
             r.sequence,
             r.attachment,
@@ -114,7 +114,7 @@ def aggregate(records: Sequence[Record], key: str) -> list[Aggregate]:
 def aggregate_table(records: Sequence[Record], key: str) -> str:
     """Medians and means per group and method, the methods of a group side by side."""
     header = [key, "method", "n", *(f"{m} {s}" for m, s in SUMMARY)]
-    rows = [
+    rows: list[list[Cell]] = [
         [a.group, a.method, a.n, *(getattr(a, s)[m] for m, s in SUMMARY)]
         for a in aggregate(records, key)
     ]
