@@ -14,7 +14,7 @@ data:
   IONET_MAX_SESSIONS: "80"
   # Checkpoints shared by every pod: a stream resumes on whichever pod it reconnects to.
   IONET_STATE_URL: redis://ionet-redis:6379/0
-  IONET_CHECKPOINT_STRIDES: "10"
+  IONET_CHECKPOINT_STRIDES: "30"
   IONET_IDLE_TIMEOUT_S: "60"
   IONET_MAX_SESSIONS_PER_CLIENT: "16"
   # preStop (10 s) + drain (at most this) fit in terminationGracePeriodSeconds (40 s).

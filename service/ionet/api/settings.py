@@ -75,8 +75,9 @@ class Settings(BaseSettings):
 
     # Where session checkpoints live: redis://host:port/db, or unset for this process's memory.
     state_url: str | None = None
-    # A session is checkpointed every this many strides, and when it closes.
-    checkpoint_strides: int = Field(default=10, ge=1)
+    # A session is checkpointed every this many strides (3 s: a checkpoint costs a stream about
+    # 0.2 ms of the event loop, docs/benchmarks.md), and when it closes.
+    checkpoint_strides: int = Field(default=30, ge=1)
     # How long a checkpoint outlives its session [s].
     state_ttl_s: int = Field(default=3600, ge=1)
     # SIGTERM: how long open sessions get to finish their windows and checkpoint [s].

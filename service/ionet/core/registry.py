@@ -25,6 +25,8 @@ from ionet.core.features import FeatureSpec, decode, model_input
 from ionet.core.recording import GRAVITY
 
 MANIFEST = "manifest.json"
+# A classifier entry whose graph computes its own features from raw windows.
+WINDOWS_INPUT = "windows"
 
 
 def shipped_models_dir() -> Path:
@@ -163,7 +165,11 @@ class OdometryModel:
 
 
 class AttachmentClassifier:
-    """Tiny MLP over per-window summary features; probabilities per attachment class."""
+    """Tiny MLP over per-window summary features; probabilities per attachment class.
+
+    Exports since 21 Dec compute the features inside the graph (manifest `input`: "windows"),
+    one onnxruntime call a batch; older ones take the numpy features (`input` absent).
+    """
 
     def __init__(self, entry: dict[str, Any], session: ort.InferenceSession):
         self.entry = entry
@@ -173,6 +179,7 @@ class AttachmentClassifier:
         # classifier is a large part of a stream's per-frame cost).
         self.every_strides = int(entry.get("every_strides", 1))
         self.window = int(entry.get("window", 200))
+        self.in_graph = entry.get("input") == WINDOWS_INPUT
         self._mean = np.asarray(entry["feature_mean"], dtype=np.float32)
         self._std = np.asarray(entry["feature_std"], dtype=np.float32)
         self._session = session
@@ -183,8 +190,11 @@ class AttachmentClassifier:
         windows = np.asarray(windows)
         if windows.ndim == 3 and len(windows) == 0:
             return np.zeros((0, len(self.classes)))
-        f = (window_features(windows) - self._mean) / self._std
-        return self._session.run(None, {self._input: f.astype(np.float32)})[0].astype(np.float64)
+        if self.in_graph:
+            x = np.ascontiguousarray(windows, dtype=np.float32)
+        else:
+            x = ((window_features(windows) - self._mean) / self._std).astype(np.float32)
+        return self._session.run(None, {self._input: x})[0].astype(np.float64)
 
 
 def rest_windows(batch: int, window: int) -> np.ndarray:
@@ -267,12 +277,13 @@ class ModelRegistry:
             entry = manifest["classifier"]
             if tuple(entry["features"]) != FEATURE_NAMES:
                 raise ModelError("classifier features in the manifest differ from this code's")
+            in_shape = (
+                [None, int(entry.get("window", 200)), 6]
+                if entry.get("input") == WINDOWS_INPUT
+                else [None, len(FEATURE_NAMES)]
+            )
             sess = open_session(
-                directory,
-                entry,
-                [None, len(FEATURE_NAMES)],
-                [None, len(entry["classes"])],
-                intra_threads,
+                directory, entry, in_shape, [None, len(entry["classes"])], intra_threads
             )
             classifier = AttachmentClassifier(entry, sess)
         reg = cls(manifest, models, classifier, precision)

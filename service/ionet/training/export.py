@@ -48,19 +48,21 @@ def export_odometry(net: torch.nn.Module, path: Path, window: int, channels: int
     onnx.checker.check_model(onnx.load(str(path)))
 
 
-def export_classifier(net: torch.nn.Module, path: Path, n_features: int) -> None:
-    """fp32 ONNX of the classifier: features [B, F] -> probabilities [B, C]."""
+def export_classifier(net: torch.nn.Module, path: Path, window: int) -> None:
+    """fp32 ONNX of the classifier with its features in the graph (a
+    `training.classifier_graph.InGraphClassifier`): raw windows [B, window, 6] ->
+    probabilities [B, C]."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(
             net.eval(),
-            (torch.zeros(2, n_features),),
+            (torch.zeros(2, window, 6),),
             str(path),
             dynamo=False,
             opset_version=OPSET,
-            input_names=["features"],
+            input_names=["windows"],
             output_names=["proba"],
-            dynamic_axes={"features": {0: "batch"}, "proba": {0: "batch"}},
+            dynamic_axes={"windows": {0: "batch"}, "proba": {0: "batch"}},
         )
     onnx.checker.check_model(onnx.load(str(path)))
 

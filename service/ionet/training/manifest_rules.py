@@ -12,7 +12,13 @@ import numpy as np
 
 from ionet.cli_errors import CommandError
 from ionet.core.recording import ATTACHMENTS
-from ionet.core.registry import MANIFEST, AttachmentClassifier, open_session, sha256_of
+from ionet.core.registry import (
+    MANIFEST,
+    WINDOWS_INPUT,
+    AttachmentClassifier,
+    open_session,
+    sha256_of,
+)
 from ionet.training.data import JOINT
 
 INT8_ATE_TOLERANCE = 0.03  # int8 may be the default only within 3 % of fp32's val ATE
@@ -154,11 +160,14 @@ SWITCH_RULE = (
 
 def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
     from ionet.training.classifier import load_classifier
+    from ionet.training.classifier_graph import InGraphClassifier
     from ionet.training.export import export_classifier
 
     net, s = load_classifier(run_dir)
     path = out / "attachment-classifier.onnx"
-    export_classifier(net, path, len(s["features"]))
+    window = 200
+    export_classifier(InGraphClassifier(net, s["feature_mean"], s["feature_std"], window), path,
+                      window)  # fmt: skip
     entry = {
         "name": "attachment-classifier",
         **file_entry(path),
@@ -167,9 +176,11 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
         "switch_windows": s["switch_windows"],
         "every_strides": CLASSIFY_EVERY,
         "switch_rule": SWITCH_RULE,
-        "window": 200,
+        "window": window,
+        "input": WINDOWS_INPUT,
         "features": s["features"],
-        "feature_code": "core.classifier_features.window_features",
+        "feature_code": "core.classifier_features.window_features (in the graph: "
+        "training.classifier_graph)",
         "feature_mean": s["feature_mean"],
         "feature_std": s["feature_std"],
         "training": {
@@ -185,6 +196,6 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
             "confusion_layout": "rows true class, columns predicted, order of classes",
         },
     }
-    sess = open_session(out, entry, [None, len(s["features"])], [None, len(s["classes"])], 1)
+    sess = open_session(out, entry, [None, window, 6], [None, len(s["classes"])], 1)
     AttachmentClassifier(entry, sess)  # constructs, i.e. the entry is complete
     return entry
