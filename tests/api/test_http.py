@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import shutil
 import subprocess
 import time
@@ -14,6 +13,7 @@ import pytest
 from test_stream_errors import closing
 
 from conftest import Server, serve, walk
+from ionet.api.cpus import usable_cpus
 from ionet.api.drops import DROP_REASONS
 from ionet.api.errors import Code
 from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
@@ -143,6 +143,6 @@ def test_streams_beyond_the_capacity_are_refused_1013_with_a_retry_hint(tmp_path
 
 
 def test_capacity_defaults_to_sessions_per_core(tmp_path: Path) -> None:
-
+    """Per usable CPU: the affinity, capped by a container's CPU quota (tests/api/test_cpus)."""
     with serve(tmp_path / "ionet.log", env={"IONET_SESSIONS_PER_CORE": "3"}) as srv:
-        assert srv.metric("ionet_capacity_sessions") == 3 * len(os.sched_getaffinity(0))
+        assert srv.metric("ionet_capacity_sessions") == int(3 * usable_cpus())

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from ionet.api.cpus import usable_cpus
 
 
 class Settings(BaseSettings):
@@ -35,7 +36,7 @@ class Settings(BaseSettings):
     # Windows a session may have queued for inference before its reads pause (backpressure).
     max_inflight_windows: int = Field(default=64, ge=1)
     # Concurrent streams; more are refused at once with `overloaded` (1013) and a retry hint.
-    # Unset: `sessions_per_core` for each CPU this process may run on.
+    # Unset: `sessions_per_core` for each CPU this process may use (api/cpus.py).
     max_sessions: int | None = Field(default=None, ge=1)
     # Streams one core sustains at p99 <= 50 ms (measured: docs/benchmarks.md).
     sessions_per_core: int = Field(default=40, ge=1)
@@ -85,10 +86,11 @@ class Settings(BaseSettings):
 
     @property
     def capacity(self) -> int:
-        """Streams admitted at once: `max_sessions`, else `sessions_per_core` per usable CPU."""
+        """Streams admitted at once: `max_sessions`, else `sessions_per_core` per usable CPU
+        (the affinity, capped by a container's CPU quota)."""
         if self.max_sessions is not None:
             return self.max_sessions
-        return self.sessions_per_core * len(os.sched_getaffinity(0))
+        return max(1, int(self.sessions_per_core * usable_cpus()))
 
     @property
     def origins(self) -> frozenset[str]:
