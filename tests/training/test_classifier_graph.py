@@ -33,38 +33,31 @@ pytestmark = pytest.mark.torch
 
 
 @pytest.fixture(scope="module")
-def windows() -> np.ndarray:
-    """Every attachment's motion, a phone lying still and one upside down."""
-    parts = []
-    for i, att in enumerate(("handheld", "pocket", "handbag", "trolley")):
-        rec = synthesize(att, 20.0, seed=i)
-        parts.append(windows_at(rec.imu, stride_ends(len(rec.t))[::9]))
-    w = np.concatenate(parts).astype(np.float32)
+def with_still(windows) -> np.ndarray:
+    """The shared windows and a phone lying still (no power in any band)."""
     still = np.zeros((1, 200, 6), dtype=np.float32)
     still[:, :, 2] = 9.81
-    flipped = w[:4].copy()
-    flipped[:, :, [1, 2, 4, 5]] *= -1
-    return np.concatenate([w, still, flipped])
+    return np.concatenate([windows, still])
 
 
-def test_in_graph_features_are_the_numpy_features(windows) -> None:
+def test_in_graph_features_are_the_numpy_features(with_still) -> None:
     n = len(FEATURE_NAMES)
-    got = ClassifierFeatures([0.0] * n, [1.0] * n)(torch.from_numpy(windows)).numpy()
-    np.testing.assert_allclose(got, window_features(windows), rtol=1e-6, atol=1e-6)
+    got = ClassifierFeatures([0.0] * n, [1.0] * n)(torch.from_numpy(with_still)).numpy()
+    np.testing.assert_allclose(got, window_features(with_still), rtol=1e-6, atol=1e-6)
 
 
-def test_exported_classifier_is_batch_invariant(tmp_path: Path, windows) -> None:
+def test_exported_classifier_is_batch_invariant(tmp_path: Path, with_still) -> None:
     n = len(FEATURE_NAMES)
     torch.manual_seed(0)
     net = InGraphClassifier(AttachmentMLP(n, 4), [0.1] * n, [2.0] * n, 200)
     path = tmp_path / "classifier.onnx"
     export_classifier(net, path, 200)
     sess = ort_session(path)
-    full = sess.run(None, {"windows": windows})[0]
-    alone = np.concatenate([sess.run(None, {"windows": w[None]})[0] for w in windows])
+    full = sess.run(None, {"windows": with_still})[0]
+    alone = np.concatenate([sess.run(None, {"windows": w[None]})[0] for w in with_still])
     assert np.array_equal(full, alone)
     with torch.no_grad():
-        np.testing.assert_allclose(full, net(torch.from_numpy(windows)).numpy(), atol=1e-6)
+        np.testing.assert_allclose(full, net(torch.from_numpy(with_still)).numpy(), atol=1e-6)
 
 
 def _features_input(classifier: Path, out: Path) -> None:

@@ -13,8 +13,6 @@ torch = pytest.importorskip("torch")
 
 from ionet.core.features import FeatureSpec, gravity_align, gyro_dpsi, model_input  # noqa: E402
 from ionet.core.registry import ModelRegistry  # noqa: E402
-from ionet.core.synthetic import synthesize  # noqa: E402
-from ionet.core.windows import stride_ends, windows_at  # noqa: E402
 from ionet.training.export import export_odometry, parity  # noqa: E402
 from ionet.training.export_command import export_run  # noqa: E402
 from ionet.training.graph import Decode, InGraph, Preprocess  # noqa: E402
@@ -23,19 +21,6 @@ from ionet.training.train import CHECKPOINT, SUMMARY, torch_predictor  # noqa: E
 
 pytestmark = pytest.mark.torch
 torch.set_num_threads(1)
-
-
-@pytest.fixture(scope="module")
-def windows() -> np.ndarray:
-    """Real-looking windows in every attitude, upside-down ones included."""
-    parts = []
-    for i, att in enumerate(("handheld", "pocket", "handbag", "trolley")):
-        rec = synthesize(att, 20.0, seed=i)
-        parts.append(windows_at(rec.imu, stride_ends(len(rec.t))[::7]))
-    w = np.concatenate(parts).astype(np.float32)
-    flipped = w[:8].copy()
-    flipped[:, :, [1, 2, 4, 5]] *= -1  # the phone turned 180 deg about x
-    return np.concatenate([w, flipped])
 
 
 SPEC = FeatureSpec(

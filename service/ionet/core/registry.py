@@ -179,11 +179,22 @@ class AttachmentClassifier:
         # classifier is a large part of a stream's per-frame cost).
         self.every_strides = int(entry.get("every_strides", 1))
         self.window = int(entry.get("window", 200))
-        self.in_graph = entry.get("input") == WINDOWS_INPUT
+        self.in_graph = self.takes_windows(entry)
         self._mean = np.asarray(entry["feature_mean"], dtype=np.float32)
         self._std = np.asarray(entry["feature_std"], dtype=np.float32)
         self._session = session
         self._input = session.get_inputs()[0].name
+
+    @staticmethod
+    def takes_windows(entry: dict[str, Any]) -> bool:
+        return entry.get("input") == WINDOWS_INPUT
+
+    @classmethod
+    def input_shape(cls, entry: dict[str, Any]) -> list[int | None]:
+        """What the entry's file takes: raw windows, or (older exports) the features."""
+        if cls.takes_windows(entry):
+            return [None, int(entry.get("window", 200)), 6]
+        return [None, len(FEATURE_NAMES)]
 
     def predict_proba(self, windows: np.ndarray) -> np.ndarray:
         """[B, T, 6] raw windows -> [B, C] class probabilities (rows sum to 1)."""
@@ -277,11 +288,7 @@ class ModelRegistry:
             entry = manifest["classifier"]
             if tuple(entry["features"]) != FEATURE_NAMES:
                 raise ModelError("classifier features in the manifest differ from this code's")
-            in_shape = (
-                [None, int(entry.get("window", 200)), 6]
-                if entry.get("input") == WINDOWS_INPUT
-                else [None, len(FEATURE_NAMES)]
-            )
+            in_shape = AttachmentClassifier.input_shape(entry)
             sess = open_session(
                 directory, entry, in_shape, [None, len(entry["classes"])], intra_threads
             )

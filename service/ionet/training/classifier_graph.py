@@ -40,7 +40,6 @@ class ClassifierFeatures(nn.Module):
         self, mean: list[float], std: list[float], window: int = 200, rate_hz: float = RATE_HZ
     ) -> None:
         super().__init__()
-        self.window = window
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))
         self.register_buffer("std", torch.tensor(std, dtype=torch.float32))
         self.register_buffer("avg", _constant(np.full((1, window), 1.0 / window)))

@@ -196,6 +196,7 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
             "confusion_layout": "rows true class, columns predicted, order of classes",
         },
     }
-    sess = open_session(out, entry, [None, window, 6], [None, len(s["classes"])], 1)
+    in_shape = AttachmentClassifier.input_shape(entry)
+    sess = open_session(out, entry, in_shape, [None, len(s["classes"])], 1)
     AttachmentClassifier(entry, sess)  # constructs, i.e. the entry is complete
     return entry
