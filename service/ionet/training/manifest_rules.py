@@ -166,8 +166,8 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
     net, s = load_classifier(run_dir)
     path = out / "attachment-classifier.onnx"
     window = 200
-    export_classifier(InGraphClassifier(net, s["feature_mean"], s["feature_std"], window), path,
-                      window)  # fmt: skip
+    in_graph = InGraphClassifier(net, s["feature_mean"], s["feature_std"], window)
+    export_classifier(in_graph, path, window)
     entry = {
         "name": "attachment-classifier",
         **file_entry(path),
