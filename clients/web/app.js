@@ -224,6 +224,8 @@ function onPose(p) {
   $("s-pos").textContent = `${p.x.toFixed(2)}, ${p.y.toFixed(2)} m`;
   $("s-psi").textContent = (p.psi * 180 / Math.PI).toFixed(0);
   $("s-att").textContent = p.attachment;
+  // "still" while the motion detector holds the phone; a server without the flag: moving.
+  $("s-state").textContent = p.moving === false ? "still" : "moving";
   scheduleDraw();
 }
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ionet.cli_errors import CommandError, read_recordings
 from ionet.core.recording import ATTACHMENTS
-from ionet.pose_csv import write_poses
+from ionet.pose_csv import COLUMNS, write_poses
 
 try:
     from ionet_client import End, IonetError, StreamRefused, connect
@@ -50,7 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "replay",
         help="stream recordings to a running service and print its poses",
         description="Stream each recording under --data (OxIOD, ADVIO, RIDI, or user CSV/JSON) "
-        "over WebSocket and write one CSV row per pose: recording,t,x,y,psi,attachment.",
+        f"over WebSocket and write one CSV row per pose: recording,{COLUMNS} (moving: 1, or 0 "
+        "while the phone is held still).",
     )
     p.add_argument(
         "--url",
@@ -131,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
     recordings = read_recordings(args.data)
     out = args.out.open("w") if args.out else sys.stdout
     try:
-        out.write("recording,t,x,y,psi,attachment\n")
+        out.write(f"recording,{COLUMNS}\n")
         for rec in recordings:
             samples = np.column_stack([rec.t, rec.imu])
             try:

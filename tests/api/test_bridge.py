@@ -107,7 +107,7 @@ def test_bridge_streams_sensorserver_events_as_rest(
     # 100 Hz: no advice about the sampling rate.
     assert "Sampling Rate" not in done.stderr, done.stderr
     lines = out.read_text().splitlines()
-    assert lines[0] == "t,x,y,psi,attachment"
+    assert lines[0] == "t,x,y,psi,attachment,moving"
     got = np.array([[float(v) for v in line.split(",")[:4]] for line in lines[1:]])
     rest = server.post(
         "/v1/trajectory",
@@ -115,6 +115,8 @@ def test_bridge_streams_sensorserver_events_as_rest(
     )
     want = np.array([[p["t"], p["x"], p["y"], p["psi"]] for p in rest.json()["poses"]])
     assert len(got) == len(want) == (len(rows) - 1) // 10
+    moving = [line.split(",")[5] for line in lines[1:]]
+    assert moving == [str(int(p["moving"])) for p in rest.json()["poses"]]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
     assert f"{len(want)} poses, 0 dropped" in done.stderr
 

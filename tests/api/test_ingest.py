@@ -120,6 +120,7 @@ def assert_same_poses(got: list[dict[str, Any]], want: list[dict[str, Any]]) -> 
     print(f"pushed vs REST: {len(g)} poses, max |difference| {worst:.3g}")
     np.testing.assert_allclose(g[:, 1:], w[:, 1:], rtol=0, atol=1e-5)
     assert [p["attachment"] for p in got] == [p["attachment"] for p in want]
+    assert [p["moving"] for p in got] == [p["moving"] for p in want]
 
 
 async def push_and_watch(

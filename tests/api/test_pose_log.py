@@ -8,10 +8,12 @@ from ionet.api.sessions import pose_log
 from ionet.api.sessions.pose_log import LOG_POSES, PoseLog
 from ionet.core.tracker import Pose
 
+ATTACHMENTS = ("handheld", "pocket")
+
 
 def poses(n: int, start: int = 0) -> list[Pose]:
     return [
-        Pose(0.1 * i + 0.123456789, i * 1e-3, -i * 2e-3, i / 7, "pocket" if i % 3 else "handheld")
+        Pose(0.1 * i + 0.123456789, i * 1e-3, -i * 2e-3, i / 7, ATTACHMENTS[i % 3 > 0], i % 5 > 0)
         for i in range(start, start + n)
     ]
 
@@ -21,7 +23,8 @@ def test_poses_come_back_exactly_and_after_t() -> None:
     sent = poses(50)
     for i in range(0, 50, 3):
         log.extend(sent[i : i + 3])
-    assert log.since(None) == sent  # float64 columns: bit-identical values
+    assert log.since(None) == sent  # float64 columns: bit-identical values, `moving` kept
+    assert [p.moving for p in log.since(None)[:6]] == [False, True, True, True, True, False]
     assert log.since(sent[19].t) == sent[20:]
     assert log.since(sent[-1].t) == [] and log.evicted == 0
 
@@ -36,10 +39,11 @@ def test_the_log_is_bounded_and_counts_what_fell_off(monkeypatch) -> None:
     assert log.since(None) == poses(len(log), 1000 - len(log))
 
 
-def test_a_pose_costs_about_33_bytes() -> None:
+def test_a_pose_costs_about_34_bytes() -> None:
     log = PoseLog("s")
     log.extend(poses(10_000))
     size = sum(c.buffer_info()[1] * c.itemsize for c in log.columns if isinstance(c, array))
-    size += len(log.kinds)
-    assert size / len(log) <= 33.0
+    size += len(log.kinds) + len(log.moving)
+    assert len(log.moving) == len(log)
+    assert size / len(log) <= 34.0
     assert LOG_POSES == 36_000  # an hour at 10 Hz

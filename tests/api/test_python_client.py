@@ -31,7 +31,14 @@ def stream_sync(client: SyncStreamClient, rows: list[list[float]]) -> list[Pose]
         client.send(rows[lo : lo + 10])
     client.end()
     return [
-        Pose(t=m["t"], x=m["x"], y=m["y"], psi=m["psi"], attachment=m["attachment"])
+        Pose(
+            t=m["t"],
+            x=m["x"],
+            y=m["y"],
+            psi=m["psi"],
+            attachment=m["attachment"],
+            moving=m["moving"],
+        )
         for m in client
         if m["type"] == "pose"
     ]

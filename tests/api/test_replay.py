@@ -35,3 +35,4 @@ def test_replay_writes_the_rest_poses(server: Server, tmp_path: Path, binary: bo
     assert [{k: float(r[k]) for k in "txy"} for r in got] == [
         {k: p[k] for k in "txy"} for p in rest
     ]
+    assert [r["moving"] for r in got] == ["1" if p["moving"] else "0" for p in rest]

@@ -35,6 +35,9 @@ def test_json_trajectory(server: Server, models: list[dict[str, str]]) -> None:
     poses = body["poses"]
     assert len(poses) == (len(SAMPLES) - 1) // 10
     assert {p["attachment"] for p in poses} == {"pocket"}
+    # A stream's pose fields, in its order, `moving` a JSON boolean (docs/protocol.md).
+    assert {tuple(p) for p in poses} == {("t", "x", "y", "psi", "attachment", "moving")}
+    assert {type(p["moving"]) for p in poses} == {bool}
     assert body["segments"] == [{"t0": poses[0]["t"], "t1": poses[-1]["t"], "attachment": "pocket"}]
     assert body["model"]["models"] == models
     assert body["counters"]["samples"] == len(SAMPLES)

@@ -74,6 +74,33 @@ def test_checkpoint_is_small_json(parts: tuple[ModelRegistry, Batcher, Metrics])
     assert len(state["unsent"]) == 49  # nothing read the outbox: every pose is still to send
 
 
+def test_checkpoint_keeps_moving_and_reads_older_states(
+    parts: tuple[ModelRegistry, Batcher, Metrics],
+) -> None:
+    async def go() -> tuple[dict, list[bool]]:
+        store = MemoryStore(60)
+        s = await claimed(parts, store)
+        s.start(None, {"models": []})
+        await feed(s, ROWS[:100])
+        await s.checkpoint()
+        s.cancel()
+        state = await store.load("dev")
+        assert state is not None
+        unsent = state["unsent"]
+        assert {type(p["moving"]) for p in unsent} == {bool}
+        unsent[0]["moving"] = False  # as the motion detector sets it
+        del unsent[1]["moving"]  # a checkpoint from before the flag
+        resumed = await claimed(parts, store)
+        resumed.resume(state, {"models": []})
+        moving = [p.moving for p in resumed.outbox.queued()]
+        resumed.cancel()
+        return state, moving
+
+    state, moving = asyncio.run(go())
+    assert len(moving) == len(state["unsent"]) == 9
+    assert moving[:2] == [False, True]
+
+
 async def interrupted(
     parts: tuple[ModelRegistry, Batcher, Metrics], cut: int, frame: int
 ) -> tuple[list[dict], list[dict], dict]:

@@ -29,6 +29,9 @@ def test_a_pose_per_stride_at_10_hz_of_device_time(server: Server) -> None:
     np.testing.assert_allclose(t, samples[10::10, 0][: len(t)], rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.diff(t), 0.1, rtol=0, atol=1e-9)
     assert got.end["poses"] == 100 and got.end["dropped_poses"] == 0 and not got.errors
+    keys = ("type", "t", "x", "y", "psi", "attachment", "moving")
+    assert {tuple(p) for p in got.poses} == {keys}  # as the client's parse leaves them
+    assert {type(p["moving"]) for p in got.poses} == {bool}
     assert server.metric("ionet_pose_latency_seconds_count") == sent_before + 100
 
 
@@ -61,6 +64,7 @@ def test_stream_equals_rest(server: Server, real_samples: np.ndarray) -> None:
     print(f"stream vs REST: {len(s)} poses, max |difference| {worst:.3g}")
     assert worst <= 1e-6
     assert [p["attachment"] for p in got.poses] == [p["attachment"] for p in rest["poses"]]
+    assert [p["moving"] for p in got.poses] == [p["moving"] for p in rest["poses"]]
 
 
 def test_binary_frames_equal_json_frames(server: Server) -> None:

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 
+import httpx
 import numpy as np
 import pytest
 
 from ionet.api.wire.layout import HEADER, RECORD
 from ionet.replay_command import device_id
+from ionet_client import RestClient
+from ionet_client.messages import parse
 from ionet_client.stream import stream_url
 from ionet_client.wire import MAX_RECORDS, binary_frame, json_frame
 
@@ -70,3 +73,33 @@ def test_stream_url(url: str, expected: str) -> None:
 )
 def test_device_id_from_name(name: str, expected: str) -> None:
     assert device_id(name) == expected
+
+
+OLD_POSE = {"t": 0.1, "x": 0.0, "y": 0.0, "psi": 0.0, "attachment": "handheld"}  # no `moving`
+
+
+def test_parse_reads_a_pose_without_moving_as_moving() -> None:
+    old = parse(json.dumps({"type": "pose", **OLD_POSE}))
+    assert old["type"] == "pose" and old["moving"] is True
+    still = parse(json.dumps({"type": "pose", **OLD_POSE, "moving": False}))
+    assert still["type"] == "pose" and still["moving"] is False
+    assert "moving" not in parse(json.dumps({"type": "dropped", "poses": 1, "total": 1}))
+
+
+def test_rest_answers_of_an_older_server_get_moving() -> None:
+    poses = [OLD_POSE, {**OLD_POSE, "t": 0.2, "moving": False}]
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        if request.url.path == "/v1/trajectory":
+            return httpx.Response(200, json={"poses": poses, "segments": [], "model": {},
+                                             "counters": {}})  # fmt: skip
+        return httpx.Response(200, json={"device_id": "d", "session": "s", "poses": poses,
+                                         "evicted": 0})  # fmt: skip
+
+    with RestClient("http://ionet.test") as rest:
+        rest._http = httpx.Client(
+            base_url="http://ionet.test", transport=httpx.MockTransport(answer)
+        )
+        got = rest.trajectory([[0.0] * 7])["poses"]
+        assert [p["moving"] for p in got] == [True, False]
+        assert [p["moving"] for p in rest.device_poses("d")["poses"]] == [True, False]

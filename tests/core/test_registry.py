@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ionet.core.features import FeatureSpec
+from ionet.core.motion import MotionParams
 from ionet.core.recording import ATTACHMENTS
 from ionet.core.registry import (
     DEFAULT_MODELS_DIR,
@@ -167,7 +168,15 @@ def test_gyro_bias_is_read_from_the_manifest_and_off_without_it(copy: Path, mani
     assert ModelRegistry.load(copy, precision="fp32").bias_attachments == frozenset(
         (manifest.get("gyro_bias") or {}).get("attachments", ())
     )
-    changed = {**manifest, "gyro_bias": {"attachments": ["trolley"], "params": {"block": 50}}}
+    changed = {**manifest, "gyro_bias": {"attachments": ["trolley"], "params": {"memory": 50}}}
     (copy / MANIFEST).write_text(json.dumps(changed))
     reg = ModelRegistry.load(copy, precision="fp32")
-    assert reg.bias_attachments == {"trolley"} and reg.bias_params.block == 50
+    assert reg.bias_attachments == {"trolley"} and reg.bias_params.memory == 50
+
+
+def test_the_motion_stage_is_on_unless_the_manifest_turns_it_off(copy: Path, manifest) -> None:
+    assert ModelRegistry.load(copy, precision="fp32").motion_params == MotionParams(
+        **manifest["motion"]["params"]
+    )
+    (copy / MANIFEST).write_text(json.dumps({**manifest, "motion": None}))
+    assert ModelRegistry.load(copy, precision="fp32").motion_params is None

@@ -13,6 +13,7 @@ from ionet.core.ionet_method import trajectory_of
 from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
+from ionet.core.stops import insert_rests
 from ionet.core.synthetic import synthesize
 from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track
 
@@ -169,11 +170,12 @@ def test_segments_group_consecutive_attachments() -> None:
 
 @pytest.fixture(scope="module")
 def biased() -> tuple[ModelRegistry, Recording]:
-    """A registry with the gyro bias stage on for every attachment, and a walk whose gyro reads
-    20 mrad/s too much about its (vertical) z axis: 0.5 rad of heading over 25 s."""
+    """A registry with the gyro bias stage on for every attachment, and a walk that rests 10 s
+    after its first second, whose gyro reads 20 mrad/s too much about its (vertical) z axis:
+    0.5 rad of heading over 25 s."""
     reg = ModelRegistry.load()
     reg.bias_attachments = frozenset(reg.attachments)
-    w = synthesize("handheld", duration_s=25.0, seed=3)
+    w, _ = insert_rests(synthesize("handheld", duration_s=25.0, seed=3), [1.0], 10.0, None)
     return reg, replace(w, gyro=w.gyro + np.array([0.0, 0.0, 0.02]))
 
 
@@ -215,8 +217,10 @@ def test_gyro_bias_state_resumes_and_old_states_still_load(
         first = Tracker(r)
         part1 = stream(first, w.t[:half], w.imu[:half], [half])
         state = json.loads(json.dumps(first.state_dict()))
-        if old:  # a checkpoint written before the bias stage existed
-            del state["bias"], state["tail_bias"]
+        if old:  # a checkpoint written before verified-rest bias and the motion stage
+            state["bias"] = {"params": {"block": 50}, "bias": [0.1, 0, 0], "pending": {}}
+            state["tail_bias"] = state["tail"]
+            del state["motion"]
         resumed = Tracker.from_state(state, r)
         part2 = stream(resumed, w.t[half:], w.imu[half:], [len(w.t) - half])
         assert [(p.t, p.x, p.y) for p in part1 + part2] == [(p.t, p.x, p.y) for p in whole]
@@ -237,3 +241,57 @@ def test_window_and_stride_come_from_the_served_models() -> None:
     other.offset = 10
     with pytest.raises(ValueError, match="other than the last stride"):
         Tracker(registry)
+
+
+def rest(seconds: float, up: tuple[float, ...], seed: int = 0) -> np.ndarray:
+    """A phone lying still: gravity along `up`, a gyro bias and sensor-like noise [n, 6]."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * 100)
+    u = np.asarray(up) / np.linalg.norm(up)
+    acc = 9.81 * u + rng.normal(scale=0.05, size=3) + rng.normal(scale=0.02, size=(n, 3))
+    gyro = rng.normal(scale=0.01, size=3) + rng.normal(scale=3e-3, size=(n, 3))
+    return np.hstack([acc, gyro])
+
+
+@pytest.mark.parametrize("up", [(0, 0, 1), (0, 1, 0), (0.3, 0.5, 0.8)], ids=str)
+def test_a_phone_at_rest_stays_put_in_every_attachment(registry: ModelRegistry, up) -> None:
+    x = rest(60.0, up)
+    t = np.arange(len(x)) / 100.0
+    for attachment in ("auto", *registry.attachments):
+        result = track(registry, t, x, attachment)
+        end = result.poses[-1]
+        assert np.hypot(end.x, end.y) < 0.2 and abs(end.psi) < 1e-9, attachment
+        assert np.mean([p.moving for p in result.poses]) <= 0.05
+        assert result.counters["attachment_switches"] == 0
+        if attachment == "auto":  # a resting phone is not called a trolley
+            assert {p.attachment for p in result.poses} == {registry.attachments[0]}
+
+
+def test_a_rest_holds_the_pose_and_the_attachment_bit_for_bit_streamed(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    x = walk.imu
+    cut = 1500
+    x = np.vstack([x[:cut], rest(20.0, tuple(x[cut - 50 : cut, :3].mean(axis=0))), x[cut:]])
+    t = np.arange(len(x)) / 100.0
+    batch = track(registry, t, x, "auto")
+    streamed = stream(Tracker(registry, "auto"), t, x, chunk_sizes(len(t), 2))
+    assert streamed == batch.poses
+    during = [p for p in batch.poses if cut / 100 + 1.0 < p.t < cut / 100 + 20.0]
+    before = next(p for p in reversed(batch.poses) if p.t <= cut / 100)
+    assert not any(p.moving for p in during)
+    assert {p.attachment for p in during} == {before.attachment}
+    assert len({(p.x, p.y, p.psi) for p in during}) == 1  # held exactly
+    assert batch.counters["still_strides"] >= len(during)
+
+
+def test_the_motion_state_resumes_mid_rest(registry: ModelRegistry) -> None:
+    x = rest(10.0, (0, 0, 1))
+    t = np.arange(len(x)) / 100.0
+    whole = stream(Tracker(registry), t, x, [len(t)])
+    first = Tracker(registry)
+    part1 = stream(first, t[:503], x[:503], [503])
+    resumed = Tracker.from_state(json.loads(json.dumps(first.state_dict())), registry)
+    part2 = stream(resumed, t[503:], x[503:], [len(t) - 503])
+    assert part1 + part2 == whole
+    assert resumed.motion is not None and resumed.motion.still

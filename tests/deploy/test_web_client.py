@@ -59,8 +59,9 @@ async def drive(devtools_url: str, service_ws: str, csv: Path, n_rows: int) -> d
             "poses": int(await dt.js("document.getElementById('s-poses').textContent")),
             "sent": int(await dt.js("document.getElementById('s-sent').textContent")),
             "attachment": await dt.js("document.getElementById('s-att').textContent"),
+            "state": await dt.js("document.getElementById('s-state').textContent"),
             "log": await dt.js("document.getElementById('log').innerText"),
-            "track": await dt.js("state.poses.map(p => [p.x, p.y, p.attachment])"),
+            "track": await dt.js("state.poses.map(p => [p.x, p.y, p.attachment, p.moving])"),
             "painted": await dt.js(
                 "(() => { const c = document.getElementById('plot');"
                 " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
@@ -89,4 +90,6 @@ def test_page_streams_a_csv_and_draws_the_track(tmp_path: Path) -> None:
     track = result["track"]
     assert track[0][2] == "handheld" and track[-1][2] == "pocket"
     assert np.isfinite(np.array([p[:2] for p in track], dtype=float)).all()
+    assert all(isinstance(p[3], bool) for p in track)
+    assert result["state"] == ("moving" if track[-1][3] else "still")
     assert result["painted"] > 50, "no pocket-coloured track on the canvas"

@@ -8,7 +8,13 @@ from pathlib import Path
 
 import pytest
 
-from ionet.evaluation.report import aggregate, aggregate_table, format_table, write_json
+from ionet.evaluation.report import (
+    aggregate,
+    aggregate_table,
+    format_table,
+    stops_table,
+    write_json,
+)
 from ionet.evaluation.runner import Record
 
 NAN = float("nan")
@@ -25,6 +31,10 @@ def record(seq: str, method: str, ate: float, attachment: str = "handheld", **kw
             err100=NAN,
             duration_s=60.0,
             path_m=70.0,
+            still_min=0.0,
+            still_m_per_min=NAN,
+            rest_added_max_m=0.0,
+            rest_ate_growth_pct=0.0,
         )
         | kw
     )
@@ -83,5 +93,16 @@ def test_json_is_strict_and_keeps_every_field(tmp_path: Path) -> None:
     write_json(out, records)
     (loaded,) = json.loads(out.read_text())
     assert loaded["err100"] is None and loaded["ate"] == 1.25 and loaded["method"] == "pdr"
+    assert loaded["still_m_per_min"] is None  # the walk never stood still
     assert set(loaded) == set(records[0].to_json())
     json.dumps(loaded, allow_nan=False)
+
+
+def test_stops_table_has_a_row_per_sequence_and_method() -> None:
+    records = [record("a/1", "ionet", 1.0, still_min=0.5, still_m_per_min=0.02)]
+    lines = stops_table(records).splitlines()
+    assert lines[0].split() == [
+        "sequence", "method", "still_min", "still_m_per_min", "rest_added_max_m",
+        "rest_ate_growth_pct",
+    ]  # fmt: skip
+    assert lines[2].split() == ["a/1", "ionet", "0.50", "0.02", "0.00", "0.00"]

@@ -1,4 +1,5 @@
-"""Cross-validation: tables from rows, the drift choice, and one real fold end to end."""
+"""Cross-validation: tables from rows, the add-on choice (mean and worst segment), and one real
+fold end to end."""
 
 from __future__ import annotations
 
@@ -11,9 +12,8 @@ import pytest
 pytest.importorskip("torch")
 
 from ionet.training.crossval_report import (
-    bias_markdown,
-    choose_bias,
-    choose_drift,
+    addons_markdown,
+    choose_addons,
     markdown,
     resolve,
     summarise,
@@ -28,12 +28,14 @@ def rows(n: int = 6) -> list[dict]:
     for i in range(n):
         for method, scale in (
             ("ionet_drift", 0.5),
-            ("ionet_nodrift", 0.8),
+            ("ionet_plain", 0.8),
+            ("ionet_bias", 1.0),
+            ("ionet_drift_bias", 1.1),
             ("pdr", 1.0),
             ("still", 3.0),
             ("gt_direction", 0.3),
             ("gt_length_drift", 0.45),
-            ("gt_length_nodrift", 0.7),
+            ("gt_length_plain", 0.7),
         ):
             base = 2.0 + rng.random()
             out.append(
@@ -44,78 +46,62 @@ def rows(n: int = 6) -> list[dict]:
                     "method": method,
                     "ate": scale * base,
                     "rpe10": scale * base / 2 if i else None,
+                    "still_moved_m": 0.01,
+                    "still_min": 0.5,
+                    **({"rest_added_m": 0.02, "rest_ate_growth_pct": 1.0} if i < 2 else {}),
                 }
             )
     return out
 
 
-def test_drift_is_chosen_per_attachment_outside_the_test_split_only() -> None:
+def test_an_addon_that_hurts_one_segment_is_not_shipped_whatever_the_mean() -> None:
     r = rows()
-    # Make drift worse on trolley, but only on recordings of the test split.
+    chosen = choose_addons(r, {})
+    assert chosen["attachments"] == {"handheld": "drift", "trolley": "drift"}
+    # Drift much better on average for trolley, but 20 % worse than plain on one walk.
+    plain = {x["sequence"]: x["ate"] for x in r if x["method"] == "ionet_plain"}
     for row in r:
         if row["attachment"] == "trolley" and row["method"] == "ionet_drift":
-            row["ate"] *= 10 if row["sequence"] == "advio/advio-00" else 1
-    split = {"advio/advio-00": "test"}
-    chosen = choose_drift(r, split)
-    assert chosen["attachments"] == ["handheld", "trolley"]
-    split = {}
-    assert choose_drift(r, split)["attachments"] == ["handheld"]
+            row["ate"] = (
+                1.2 * plain["advio/advio-00"] if row["sequence"] == "advio/advio-00" else 0.1
+            )
+    chosen = choose_addons(r, {})
+    assert chosen["attachments"]["trolley"] == "plain"  # bias and both are worse than plain
+    d = chosen["outside_test"]["trolley"]["drift"]
+    assert not d["passes"] and d["worst_ratio"] == pytest.approx(1.2)
+    # The choice never looks at the test split: with that walk in it, drift ships.
+    assert choose_addons(r, {"advio/advio-00": "test"})["attachments"]["trolley"] == "drift"
+    table = addons_markdown(chosen)
+    assert "| attachment | plain | drift | bias | drift_bias | shipped |" in table
+    assert "(1.20) ✗" in table and table.rstrip().endswith("| plain |")
 
 
-def with_bias(r: list[dict]) -> list[dict]:
-    """Rows plus the gyro bias detectors: "rest" helps handheld, "short" hurts everywhere."""
-    out = list(r)
-    for row in r:
-        m = row["method"]
-        if m.startswith(("ionet_", "gt_length_", "pdr")):
-            for d, f in (("rest", 0.5 if row["attachment"] == "handheld" else 1.1), ("short", 2)):
-                out.append({**row, "method": f"{m}_{d}", "ate": row["ate"] * f})
-    return out
-
-
-def test_bias_is_chosen_on_top_of_the_drift_choice() -> None:
-    r = with_bias(rows())
-    chosen = choose_bias(r, {}, ["handheld"])
-    assert chosen["attachments"] == {"handheld": "rest"} and chosen["detector"] == "rest"
-    means = chosen["mean_ate_outside_test"]
-    assert set(means["trolley"]) == {"off", "rest", "short"}
-    assert means["handheld"]["rest"] == pytest.approx(0.5 * means["handheld"]["off"])
-    assert choose_bias(r, {}, ["handheld"], "on")["attachments"] == {
-        "handheld": "rest",
-        "trolley": "rest",
-    }
-    assert choose_bias(r, {}, ["handheld"], "off")["attachments"] == {}
-    # One detector for the manifest: "short" saving more on trolley outweighs "rest" on
-    # handheld, so handheld goes without.
-    for row in r:
-        if row["attachment"] == "trolley" and row["method"] == "ionet_nodrift_short":
-            row["ate"] *= 0.1
-    assert choose_bias(r, {}, ["handheld"])["attachments"] == {"trolley": "short"}
-    s = summarise(resolve(r, ["handheld"], chosen["attachments"]))
-    plain = summarise(resolve(r, ["handheld"]))
-    ion = s["advio/handheld"]["methods"]["ionet"]["ate"]["mean"]
-    assert ion == pytest.approx(0.5 * plain["advio/handheld"]["methods"]["ionet"]["ate"]["mean"])
-    table = bias_markdown(r, ["handheld"])
-    assert "| IONet off | IONet rest | IONet short | PDR off |" in table
-    assert "| advio/handheld | 3 |" in table
+def test_body_segments_judge_the_handheld_settings() -> None:
+    r = [{**x, "attachment": "body"} if x["attachment"] == "trolley" else x for x in rows()]
+    assert set(choose_addons(r, {})["attachments"]) == {"handheld"}
 
 
 def test_summary_ratios_and_intervals() -> None:
-    r = resolve(rows(), ["handheld"])
+    r = resolve(rows(), {"handheld": "drift", "trolley": "plain"})
     s = summarise(r)
     assert list(s) == ["advio", "advio/handheld", "advio/trolley", "all"]
     g = s["advio/handheld"]
     assert g["n"] == 3
     ratio = g["ratios"]["pdr"]["ate"]
-    assert 0.4 < ratio["ratio"] < 0.6 and ratio["ci"][0] <= ratio["ratio"] <= ratio["ci"][1]
+    assert 0.4 < ratio["ratio"] < 0.7 and ratio["ci"][0] <= ratio["ratio"] <= ratio["ci"][1]
     tro = s["advio/trolley"]["ratios"]["pdr"]["ate"]["ratio"]
     assert 0.6 < tro < 1.0  # trolley keeps the variant without drift elimination
     ate = s["all"]["methods"]["ionet"]["ate"]
     assert ate["ci"][0] <= ate["mean"] <= ate["ci"][1]
     # RPE10 undefined on one segment: means over the others, still finite.
     assert np.isfinite(s["all"]["methods"]["ionet"]["rpe10"]["mean"])
+    assert s["advio/handheld"]["worst_vs_plain"]["ratio"] < 1.0
+    assert s["advio/trolley"]["worst_vs_plain"]["ratio"] == pytest.approx(1.0)
+    stops = s["all"]["stops"]["ionet"]
+    assert stops["still_m_per_min"] == pytest.approx(0.02) and stops["rest_added_max_m"] == 0.02
     table = markdown(s)
     assert "| advio/handheld | 3 |" in table and "IONet / PDR" in table
+    assert "worst segment, ATE / plain" in table and "| all | 3.0 | 0.02 |" in table
 
 
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:
@@ -125,10 +111,10 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     cfg = TrainConfig(attachment="joint", network="stride", epochs=1, train_stride=400, threads=1)
     got = run_fold(cfg, data_root, tmp_path, 2, retrain=False)
     methods = {r["method"] for r in got}
-    assert {"ionet_drift", "ionet_nodrift", "pdr", "still", "gt_direction"} <= methods
-    assert {"ionet_drift_rest", "ionet_nodrift_short", "pdr_rest", "gt_length_drift_rest"} <= (
-        methods
-    )
+    assert {"ionet_plain", "ionet_drift", "ionet_bias", "ionet_drift_bias"} <= methods
+    assert {"ionet_nomotion", "pdr", "still", "gt_direction", "gt_length_drift_bias"} <= methods
+    ionet = [r for r in got if r["method"] == "ionet_plain"]
+    assert all("rest_added_m" in r and r["still_min"] >= 0 for r in ionet)
     held = {r["sequence"].split("[")[0] for r in got}
     folds = json.loads((Path(__file__).parents[2] / "service/ionet/data/folds.json").read_text())
     fold2 = {n for n, f in folds["sequences"].items() if f == 2}

@@ -14,6 +14,7 @@ from ionet.core.features import FeatureSpec, model_input, up_vectors  # noqa: E4
 from ionet.core.heading import window_yaw_change  # noqa: E402
 from ionet.core.integrate import integrate  # noqa: E402
 from ionet.core.metrics import ate, compare  # noqa: E402
+from ionet.core.motion import MotionDetector  # noqa: E402
 from ionet.core.readers import find_recordings  # noqa: E402
 from ionet.core.synthetic import synthesize  # noqa: E402
 from ionet.training.data import (  # noqa: E402
@@ -66,6 +67,35 @@ def test_rotation_about_gravity_keeps_up_and_yaw_rate(track) -> None:
     np.testing.assert_allclose(
         np.linalg.norm(rot[:, :, :3], axis=2), np.linalg.norm(raw[:, :, :3], axis=2), rtol=1e-6
     )
+
+
+def test_rest_windows_stop_or_set_off_at_the_devices_own_rest(track) -> None:
+    sampler = Sampler([track], "smoothed", 10, Augment(rest=True))
+    assert sampler.still["synthetic"] is not None  # from the walk's still start
+    raw, y = next(Sampler([track], "smoothed", 10, Augment()).epoch(np.random.default_rng(0), 512))
+    got, labels = sampler.rest_windows(raw, y, ["synthetic"] * len(raw), np.random.default_rng(1))
+    rows = np.any(got != raw, axis=2)  # [B, T]: the samples made rest
+    changed = rows.any(axis=1)
+    assert 0.1 * len(raw) < changed.sum() < 0.3 * len(raw)
+    assert (labels[~changed] == y[~changed]).all()
+    det = MotionDetector()
+    starts = 0
+    for w, rest, lab, orig in zip(
+        got[changed], rows[changed], labels[changed], y[changed], strict=True
+    ):
+        if not rest[-1]:  # setting off: rest first, then the walk with its own label
+            starts += 1
+            assert rest[0] and (lab == orig).all()
+            continue
+        n = int(np.argmin(rest[::-1])) if not rest.all() else len(w)
+        if n >= 10:  # the stride wholly at rest: no motion, and it reads as rest
+            assert (lab == 0).all()
+            det.restart()
+            assert not det.update(w[-10:])
+        else:  # stopped within the stride: its walked share
+            np.testing.assert_allclose(lab, orig * (10 - n) / 10)
+        assert np.linalg.norm(w[-5:, :3].mean(axis=0)) == pytest.approx(9.8, abs=0.3)
+    assert 0 < starts < changed.sum()
 
 
 def test_clock_jitter_goes_through_the_resampler_and_keeps_labels(track) -> None:

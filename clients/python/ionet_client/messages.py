@@ -25,13 +25,17 @@ class Ready(TypedDict):
 
 class Pose(TypedDict):
     """One pose: device time t [s], position x, y [m] and heading psi [rad] (counter-clockwise
-    from +x, not wrapped), and the attachment whose model computed it."""
+    from +x, not wrapped), the attachment whose model computed it, and `moving`: False while
+    the motion detector holds the phone still (the position does not move and the attachment
+    keeps its value from before the stop). Servers from before the flag send none: `parse`
+    and the REST clients set it True then."""
 
     t: float
     x: float
     y: float
     psi: float
     attachment: str
+    moving: bool
 
 
 class PoseMessage(Pose):
@@ -95,6 +99,15 @@ class DevicePoses(TypedDict):
 
 
 def parse(raw: str | bytes) -> ServerMessage:
-    """One server frame. The server's JSON is trusted to match the protocol's shapes."""
+    """One server frame. The server's JSON is trusted to match the protocol's shapes (but for
+    `moving`, which an older server's poses lack)."""
     msg: ServerMessage = json.loads(raw)
+    if msg["type"] == "pose":
+        with_moving(msg)
     return msg
+
+
+def with_moving(pose: Pose) -> Pose:
+    """`pose` (changed in place) with `moving` True where the server did not send it."""
+    pose.setdefault("moving", True)
+    return pose

@@ -16,7 +16,7 @@ import httpx
 
 from ionet_client.backoff import Backoff
 from ionet_client.errors import ServiceUnavailable, TrajectoryError
-from ionet_client.messages import DevicePoses, Trajectory
+from ionet_client.messages import DevicePoses, Trajectory, with_moving
 from ionet_client.stream import Initial
 from ionet_client.wire import Rows, rows_of
 
@@ -42,6 +42,14 @@ def _headers(token: str | None) -> dict[str, str]:
 
 def _retry(response: httpx.Response) -> bool:
     return response.status_code == 503
+
+
+def _poses(answer: Any) -> Any:
+    """A trajectory or device-poses answer, its poses given `moving` where an older server
+    left it out."""
+    for pose in answer["poses"]:
+        with_moving(pose)
+    return answer
 
 
 def _answer(response: httpx.Response) -> Any:
@@ -77,14 +85,14 @@ class RestClient:
     ) -> Trajectory:
         """Poses, segments, model and counters for rows [t, ax, ay, az, gx, gy, gz]."""
         body = _body(samples, attachment, initial)
-        result: Trajectory = _answer(self._request("POST", "/v1/trajectory", json=body))
+        result: Trajectory = _poses(_answer(self._request("POST", "/v1/trajectory", json=body)))
         return result
 
     def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
         """A device's current session's poses (after `since`, a pose time [s]), whichever
         way it streams (`GET /v1/devices/{device_id}/poses`; scope `watch` or `rest`)."""
         path = f"/v1/devices/{quote(device_id, safe='')}/poses"
-        result: DevicePoses = _answer(self._request("GET", path, params=_since(since)))
+        result: DevicePoses = _poses(_answer(self._request("GET", path, params=_since(since))))
         return result
 
     def models(self) -> dict[str, Any]:
@@ -145,12 +153,16 @@ class AsyncRestClient:
         self, samples: Rows, attachment: str = "auto", initial: Initial = (0.0, 0.0, 0.0)
     ) -> Trajectory:
         body = _body(samples, attachment, initial)
-        result: Trajectory = _answer(await self._request("POST", "/v1/trajectory", json=body))
+        result: Trajectory = _poses(
+            _answer(await self._request("POST", "/v1/trajectory", json=body))
+        )
         return result
 
     async def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
         path = f"/v1/devices/{quote(device_id, safe='')}/poses"
-        result: DevicePoses = _answer(await self._request("GET", path, params=_since(since)))
+        result: DevicePoses = _poses(
+            _answer(await self._request("GET", path, params=_since(since)))
+        )
         return result
 
     async def models(self) -> dict[str, Any]:

@@ -142,6 +142,7 @@ class ResumingStream:
                         if msg["t"] <= self._last_pose_t:
                             continue  # sent again after a resume: the same pose
                         self._last_pose_t = msg["t"]
+                        msg.setdefault("moving", True)  # as `parse`: an older server's poses
                     elif msg["type"] == "error" and msg["code"] == "draining":
                         continue  # handled here: the reconnect follows the close
                     yield msg

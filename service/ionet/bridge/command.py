@@ -2,8 +2,8 @@
 
 Connects to the app, asks for the accelerometer and the gyroscope, merges them onto the
 accelerometer's times and streams them to the service as one device; writes the poses as CSV
-(t,x,y,psi,attachment). Runs until the app closes the connection or Ctrl-C, then ends the
-stream (every pose, then the summary).
+(t,x,y,psi,attachment,moving: ionet.pose_csv). Runs until the app closes the connection or
+Ctrl-C, then ends the stream (every pose, then the summary).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from ionet.bridge.sensorserver import CLOSES, EventError, Merger, sensors_url
-from ionet.pose_csv import write_poses
+from ionet.pose_csv import COLUMNS, write_poses
 from ionet_client import IonetError, connect
 
 FRAME = 10  # rows per frame: one stride
@@ -100,7 +100,7 @@ async def bridge(
 def run(args: argparse.Namespace) -> int:
     out = open(args.out, "w") if args.out else sys.stdout  # noqa: SIM115
     try:
-        out.write("t,x,y,psi,attachment\n")
+        out.write(f"{COLUMNS}\n")
         summary = asyncio.run(
             bridge(args.phone, args.url, args.device_id, args.attachment, out, args.token)
         )

@@ -53,6 +53,11 @@ class AttachmentDetector:
         """Attachment for a window the classifier did not score: as the last one's."""
         return self._switch_to(self.override or self.current or self.classes[0])
 
+    def resting(self) -> str:
+        """Attachment of a window at rest: the one before the stop, unchanged (a phone put
+        down is no new class); before any class, the first one, still provisional."""
+        return self.override or self.current or self.classes[0]
+
     def _switch_to(self, value: str) -> str:
         if self.current is not None and value != self.current:
             self.switches += 1

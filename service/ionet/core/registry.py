@@ -22,6 +22,7 @@ from ionet.core.bias import GyroBiasParams
 from ionet.core.classifier_features import FEATURE_NAMES, window_features
 from ionet.core.drift import DriftParams
 from ionet.core.features import FeatureSpec, decode, model_input
+from ionet.core.motion import MotionParams
 from ionet.core.recording import GRAVITY
 
 MANIFEST = "manifest.json"
@@ -240,6 +241,9 @@ class ModelRegistry:
         bias = manifest.get("gyro_bias") or {}
         self.bias_params = GyroBiasParams(**bias.get("params", {}))
         self.bias_attachments: frozenset[str] = frozenset(bias.get("attachments", ()))
+        # The motion detector (core.motion): on unless the manifest's `motion` is null.
+        motion = manifest.get("motion", {})
+        self.motion_params = None if motion is None else MotionParams(**motion.get("params", {}))
 
     @classmethod
     def load(

@@ -1,8 +1,9 @@
 """The per-device odometry pipeline shared by streaming, REST and `ionet evaluate`.
 
-samples -> resampler (100 Hz grid) -> gyro bias estimate at rest (core.bias) -> last `window`
-samples -> one window per `stride` new samples -> attachment detector -> the bias subtracted
-from the gyro (where the manifest enables it) -> [model, run by the caller] -> heading drift
+samples -> resampler (100 Hz grid) -> last `window` samples -> one window per `stride` new
+samples -> motion detector (core.motion; still strides feed the gyro bias, core.bias) ->
+attachment detector (held while still) -> the bias subtracted from the gyro (where the manifest
+enables it) -> [model, run by the caller] -> no length and no turn while still -> heading drift
 elimination (core.drift, where the manifest enables it) -> integration -> poses.
 
 Inference is left to the caller (`push` returns jobs, `complete` takes their outputs) so the
@@ -25,6 +26,7 @@ from ionet.core.attachment import AttachmentDetector
 from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
 from ionet.core.integrate import Integrator
+from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
@@ -37,13 +39,15 @@ _HISTORY_ROWS = 4 * WINDOW
 
 @dataclass
 class Pose:
-    """Device time of the stride's last sample; metres from the origin; psi radians CCW."""
+    """Device time of the stride's last sample; metres from the origin; psi radians CCW;
+    `moving` False where the motion detector (core.motion) held the phone still."""
 
     t: float
     x: float
     y: float
     psi: float
     attachment: str
+    moving: bool = True
 
 
 @dataclass
@@ -56,6 +60,7 @@ class WindowJob:
     window: np.ndarray
     attachment: str
     model: str
+    moving: bool = True  # False: held still, the model's output is not used
 
 
 @dataclass(frozen=True)
@@ -116,11 +121,12 @@ class Tracker:
         self.integrator = Integrator(*initial)
         self.drift = DriftEliminator(registry.drift_params)
         self.bias = GyroBias(registry.bias_params)
+        params = registry.motion_params
+        self.motion = MotionDetector(params) if params is not None else None
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
-        # The segment's recent grid samples (at least its last window - 1), each with the bias
-        # estimate it was given: rows :_held of _buf.
-        self._buf = np.empty((_HISTORY_ROWS, 9))
+        # The segment's recent grid samples (at least its last window - 1): rows :_held of _buf.
+        self._buf = np.empty((_HISTORY_ROWS, 6))
         self._held = 0
         self._phase: int | None = None  # which windows the classifier scores (see push)
         self._issued = 0  # jobs handed out
@@ -146,6 +152,7 @@ class Tracker:
             "attachment_switches": self.detector.switches,
             "heading_corrections": self.drift.corrections,
             "bias_updates": self.bias.updates,
+            "still_strides": self.motion.still_strides if self.motion else 0,
         }
 
     def _drop_totals(self) -> tuple[int, ...]:
@@ -174,66 +181,83 @@ class Tracker:
         for chunk in self.resampler.push(t, x):
             if chunk.segment != self._segment:
                 self._segment, self._count, self._held = chunk.segment, 0, 0
-                self.bias.restart()
+                if self.motion is not None:
+                    self.motion.restart()
             if self._phase is None and len(chunk.t):
                 # From the stream's first grid sample, which no chunking moves (the first
                 # chunk with a window does move: that made streams differ from REST).
                 self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
             m = len(chunk.x)
-            on = bool(self.registry.bias_attachments)
-            bias = self.bias.push(chunk.x) if on else np.zeros((m, 3))
-            hist = self._append(chunk.x, bias)
+            hist = self._append(chunk.x)
             base = self._count + m - len(hist)  # segment index of hist[0]
             first = -(-max(self._count, self.stride) // self.stride) * self.stride
             ends = range(first, self._count + m, self.stride)
             if ends:
-                jobs += self._cut(hist, [e - base for e in ends], chunk.t[ends[0] - self._count :])
+                jobs += self._cut(hist, ends, base, chunk.t[ends[0] - self._count :])
             self._count += m
         return jobs
 
-    def _append(self, x: np.ndarray, bias: np.ndarray) -> np.ndarray:
-        """Add grid samples and their bias to the segment's history; returns it [n, 9]. The
-        history is one buffer filled in place (a frame copies 10 rows, not 200), moved back
-        to its last window - 1 rows when full."""
+    def _append(self, x: np.ndarray) -> np.ndarray:
+        """Add grid samples to the segment's history; returns it [n, 6]. The history is one
+        buffer filled in place (a frame copies 10 rows, not 200), moved back to its last
+        window - 1 rows when full."""
         m, keep = len(x), min(self._held, self.window - 1)
         if self._held + m > len(self._buf):
-            grown = np.empty((max(len(self._buf), keep + m), 9))
+            grown = np.empty((max(len(self._buf), keep + m), 6))
             grown[:keep] = self._buf[self._held - keep : self._held]
             self._buf, self._held = grown, keep
-        self._buf[self._held : self._held + m, :6] = x
-        self._buf[self._held : self._held + m, 6:] = bias
+        self._buf[self._held : self._held + m] = x
         self._held += m
         return self._buf[: self._held]
 
     def _tail(self) -> np.ndarray:
-        """The segment's last window - 1 grid samples (fewer at its start), with their bias."""
+        """The segment's last window - 1 grid samples (fewer at its start)."""
         return self._buf[max(self._held - (self.window - 1), 0) : self._held]
 
-    def _cut(self, hist: np.ndarray, rel: list[int], t: np.ndarray) -> list[WindowJob]:
-        """Jobs for the windows ending at history rows `rel` (a stride apart); t[0] is the
-        grid time of the first one's last sample."""
-        w = self.window
+    def _motion(self, raw: np.ndarray, ends: range) -> tuple[list[bool], list[list[float]]]:
+        """Per window [K, window, 6] ending at segment indices `ends`: whether the phone moves,
+        and the gyro bias as of its stride (still strides update it first)."""
+        if self.motion is None:
+            return [True] * len(ends), [self.bias.bias] * len(ends)
+        span, w = self.motion.params.span, self.window
+        moving, biases = [], []
+        for j, e in enumerate(ends):
+            # Only this segment's own samples: the padding of its start is flat, not still.
+            moves = self.motion.update(raw[j, w - min(span, e + 1) :])
+            if self.motion.run > self.bias.params.settle:
+                self.bias.update(raw[j, w - self.stride :, 3:6])
+            moving.append(moves)
+            biases.append(self.bias.bias)  # replaced, never mutated, by update
+        return moving, biases
+
+    def _cut(self, hist: np.ndarray, ends: range, base: int, t: np.ndarray) -> list[WindowJob]:
+        """Jobs for the windows ending at segment indices `ends` (a stride apart; history row
+        `e - base`); t[0] is the grid time of the first one's last sample."""
+        w, rel = self.window, [e - base for e in ends]
         if len(rel) == 1 and rel[0] >= w - 1:  # the streaming case: a view, no index arrays
-            both = hist[None, rel[0] - w + 1 : rel[0] + 1]
+            raw = hist[None, rel[0] - w + 1 : rel[0] + 1]
         else:
-            both = windows_at(hist, np.array(rel), w)
-        raw = both[:, :, :6]
+            raw = windows_at(hist, np.array(rel), w)
+        moving, biases = self._motion(raw, ends)
         # By the window's index in the stream, so chunking does not change which; at a phase
         # from the stream's own clock, so that streams do not all score at once.
         phase = self._phase or 0  # set by push, from this stream's first grid sample
         scored = [(self._issued + phase + j) % self.every == 0 for j in range(len(rel))]
-        if self.detector.current is None:
-            scored[0] = True  # the first window is scored: a class from the start
-        # No classifier runs where none ships or the client named the attachment.
+        if self.detector.current is None and True in moving:
+            scored[moving.index(True)] = True  # the first moving window: a class at once
+        # No classifier runs where none ships or the client named the attachment, nor on a
+        # phone at rest (a resting phone looks like a trolley; its class is the one before).
         classifier = self.registry.classifier if self.detector.override is None else None
-        picked = [j for j, on in enumerate(scored) if on]
+        picked = [j for j, on in enumerate(scored) if on and moving[j]]
         proba = None
         if classifier is not None and picked:
             proba = classifier.predict_proba(raw[picked].astype(np.float32))
         jobs: list[WindowJob] = []
         row = 0
         for j in range(len(rel)):
-            if classifier is None:
+            if not moving[j]:
+                name = self.detector.resting()
+            elif classifier is None:
                 name = self.detector.update(None)
             elif scored[j] and proba is not None:  # picked, so classified
                 name = self.detector.update(proba[row])
@@ -242,28 +266,32 @@ class Tracker:
                 name = self.detector.hold()
             if name in self.registry.bias_attachments:
                 fixed = raw[j].copy()
-                fixed[:, 3:6] -= both[j, :, 6:9]
+                fixed[:, 3:6] -= biases[j]
                 win = fixed.astype(np.float32)
             else:
                 win = raw[j].astype(np.float32)
             t_end = float(t[j * self.stride])
-            jobs.append(WindowJob(self._issued, t_end, win, name, self._model_for(name)))
+            model = self._model_for(name)
+            jobs.append(WindowJob(self._issued, t_end, win, name, model, moving[j]))
             self._issued += 1
         return jobs
 
     def complete(self, jobs: list[WindowJob], out: np.ndarray) -> list[Pose]:
         """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order."""
-        out = np.asarray(out, dtype=np.float64).reshape(len(jobs), 2)
+        out = np.array(out, dtype=np.float64).reshape(len(jobs), 2)
         for k, job in enumerate(jobs):
             if job.index != self._completed + k:
                 raise ValueError(f"job {job.index} completed out of order")
+        moving = [j.moving for j in jobs]
+        if not all(moving):
+            out[np.logical_not(moving)] = 0.0  # at rest: the pose holds, position and heading
         drift = self.registry.drift_attachments
-        active = [j.attachment in drift for j in jobs]
+        active = [j.moving and j.attachment in drift for j in jobs]
         dpsi = self.drift.step(out[:, 0], out[:, 1], active) if any(active) else out[:, 1]
         xy, psi = self.integrator.step(out[:, 0], dpsi)
         self._completed += len(jobs)
         return [
-            Pose(job.t, p[0], p[1], h, job.attachment)
+            Pose(job.t, p[0], p[1], h, job.attachment, job.moving)
             for job, p, h in zip(jobs, xy.tolist(), psi.tolist(), strict=True)
         ]
 
@@ -276,12 +304,11 @@ class Tracker:
             "integrator": self.integrator.state_dict(),
             "drift": self.drift.state_dict(),
             "bias": self.bias.state_dict(),
+            "motion": self.motion.state_dict() if self.motion else None,
             "detector": {**det, "classes": list(self.detector.classes)},
             "segment": self._segment,
             "count": self._count,
-            # Raw samples and their bias apart, so the bias can be left out (older states).
-            "tail": pack(tail[:, :6]),
-            "tail_bias": pack(tail[:, 6:]),
+            "tail": pack(tail),
             "issued": self._issued,
             "completed": self._completed,
             "phase": self._phase,
@@ -296,12 +323,13 @@ class Tracker:
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
         tr._segment, tr._count = int(state["segment"]), int(state["count"])
-        tail = unpack(state["tail"], 6)
-        bias = np.zeros((len(tail), 3))
-        if "bias" in state:  # absent from states saved before the bias stage
+        # States saved before verified-rest bias (a block estimator's, with "pending") or
+        # before the motion stage start those stages afresh.
+        if "bias" in state and "pending" not in state["bias"]:
             tr.bias = GyroBias.from_state(state["bias"])
-            bias = unpack(state["tail_bias"], 3)
-        tr._append(tail, bias)
+        if state.get("motion") and tr.motion is not None:
+            tr.motion = MotionDetector.from_state(state["motion"])
+        tr._append(unpack(state["tail"], 6))
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
         tr._taken = tr._drop_totals()

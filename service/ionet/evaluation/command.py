@@ -15,7 +15,7 @@ from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import PRECISIONS, ModelError
 from ionet.core.split import SPLITS, select
 from ionet.core.synthetic import synthesize
-from ionet.evaluation.report import aggregate_table, sequence_table, write_json
+from ionet.evaluation.report import aggregate_table, sequence_table, stops_table, write_json
 from ionet.evaluation.runner import Run, prepare, run_all
 
 DEFAULT_METHODS = "ionet,pdr,sins,still"
@@ -134,6 +134,11 @@ def run(args: argparse.Namespace) -> int:
         "(errors in m, end_pct in % of path; '-' = undefined, see docs/metrics.md)\n"
     )
     print(sequence_table(records))
+    print(
+        "\nstops (docs/metrics.md#stops): minutes the truth stood still and the track's metres "
+        "per such minute; three 20 s rests inserted: the most one added [m], the ATE's growth [%]\n"
+    )
+    print(stops_table(records))
     for key in ("attachment", "source"):
         print(f"\nper {key}:\n{aggregate_table(records, key)}")
     if args.json:

@@ -69,6 +69,15 @@ def sequence_table(records: Sequence[Record]) -> str:
     return format_table(header, rows)
 
 
+def stops_table(records: Sequence[Record]) -> str:
+    """One row per (sequence, method): how far the track moves while the phone is still."""
+    fields = ("still_min", "still_m_per_min", "rest_added_max_m", "rest_ate_growth_pct")
+    rows: list[list[Cell]] = [
+        [r.sequence, r.method, *(getattr(r, f) for f in fields)] for r in records
+    ]
+    return format_table(["sequence", "method", *fields], rows)
+
+
 @dataclass
 class Aggregate:
     """Statistics of one method's records within one group (an attachment, a source...)."""

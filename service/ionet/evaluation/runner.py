@@ -14,6 +14,8 @@ from ionet.core.integrate import Trajectory
 from ionet.core.metrics import Comparison, compare, score
 from ionet.core.recording import Recording
 from ionet.core.resample import resample_recording_segments
+from ionet.core.rest import StillNoise
+from ionet.core.stops import device_still, pools, rest_effect, still_drift
 
 UNKNOWN = "unknown"  # attachment of a recording that does not say
 
@@ -35,6 +37,12 @@ class Record:
     err100: float
     duration_s: float
     path_m: float
+    # Stops (core.stops): metres per minute the truth stood still (NaN: it never did), and
+    # with three 20 s rests inserted the most one added and the growth of the walk's ATE.
+    still_min: float
+    still_m_per_min: float
+    rest_added_max_m: float
+    rest_ate_growth_pct: float
 
     def to_json(self) -> dict[str, str | float | None]:
         """As a JSON-able dict; undefined metrics (NaN) become null."""
@@ -61,19 +69,27 @@ def prepare(recordings: list[Recording]) -> list[Recording]:
     return [seg for rec in recordings for seg in resample_recording_segments(rec)]
 
 
-def run_one(method: str, rec: Recording, **options: Any) -> Run:
-    """Run `method` on `rec` (which must have ground truth) with `options` and score it."""
+def run_one(method: str, rec: Recording, still: StillNoise | None = None, **options: Any) -> Run:
+    """Run `method` on `rec` (which must have ground truth) with `options` and score it;
+    `still` is the device's still moments for the inserted rests (core.stops)."""
     if rec.gt is None:
         raise ValueError(f"{rec.name} has no ground truth to score against")
-    track = get_method(method)(rec, **options)
+    fn = get_method(method)
+    track = fn(rec, **options)
     comparison = compare(track, rec.gt)
     s = score(comparison)
+    moved, minutes = still_drift(track, rec.gt)
+    rests = rest_effect(lambda r: fn(r, **options), rec, still, plain=track)
     record = Record(
         sequence=rec.name,
         attachment=rec.attachment or UNKNOWN,
         source=rec.source,
         method=method,
         **asdict(s),
+        still_min=minutes,
+        still_m_per_min=moved / minutes if minutes > 0 else math.nan,
+        rest_added_max_m=max(rests.added_m),
+        rest_ate_growth_pct=rests.growth_pct,
     )
     return Run(record=record, track=track, comparison=comparison)
 
@@ -89,10 +105,12 @@ def run_all(
     `options` maps a method name to keyword arguments it is called with (e.g. IONet's precision).
     """
     options = options or {}
+    pool = pools(recordings)
     jobs = [(m, rec) for rec in recordings for m in methods]
     bar = tqdm(jobs, desc="evaluate", unit="run", file=sys.stderr, disable=not progress)
     runs = []
     for m, rec in bar:
         bar.set_postfix_str(f"{m} {rec.name}", refresh=False)
-        runs.append(run_one(m, rec, **options.get(m, {})))
+        still = device_still(rec, pool[rec.source])
+        runs.append(run_one(m, rec, still, **options.get(m, {})))
     return runs

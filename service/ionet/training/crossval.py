@@ -13,6 +13,7 @@ import json
 import logging
 import time
 from dataclasses import asdict, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -20,27 +21,28 @@ import numpy as np
 
 from ionet.core.baselines.pdr import fit_weinberg, pdr
 from ionet.core.baselines.still import still
-from ionet.core.bias import DETECTORS, GyroBias
 from ionet.core.folds import fold_table, load_folds
 from ionet.core.integrate import Trajectory
 from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare, score
+from ionet.core.motion import MotionParams
 from ionet.core.readers import find_recordings
 from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import MANIFEST, ModelRegistry
 from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
+from ionet.core.stops import Method, device_still, pools, rest_effect, still_drift
 from ionet.core.tracker import track
+from ionet.training.crossval_report import ADDONS
 from ionet.training.train import CHECKPOINT, TrainConfig, fit
 
 log = logging.getLogger("ionet.crossval")
 MODEL_NAME = "fold-joint"
-# Every held-out segment is scored with and without heading drift elimination (core.drift)
-# and, unless switched off, with each gyro bias detector (core.bias; methods "ionet_drift_rest"
-# etc., "pdr_rest" for PDR on the same corrected gyro); crossval_report picks per attachment
-# on the recordings outside the test split.
-VARIANTS = {"drift": frozenset(ATTACHMENTS), "nodrift": frozenset()}
+# Every held-out segment goes through the serving path (motion detector on) with each add-on
+# variant of crossval_report.ADDONS; "ionet_nomotion" is plain without the motion stage, to
+# show what that stage does.
+EVERY = frozenset(ATTACHMENTS)
 
 
 def grid(recs: list[Recording]) -> list[Recording]:
@@ -91,56 +93,65 @@ def ionet_track(registry: ModelRegistry, rec: Recording) -> Trajectory:
     return trajectory_of(track(registry, rec.t, rec.imu, attachment=mode).poses)
 
 
+def _set(registry: ModelRegistry, drift: bool, bias: bool, motion: bool = True) -> None:
+    registry.drift_attachments = EVERY if drift else frozenset()
+    registry.bias_attachments = EVERY if bias else frozenset()
+    registry.motion_params = MotionParams() if motion else None
+
+
 def score_fold(
-    registry: ModelRegistry,
-    test: list[Recording],
-    train: list[Recording],
-    fold: int,
-    bias: bool = True,
+    registry: ModelRegistry, test: list[Recording], train: list[Recording], fold: int
 ) -> list[dict[str, Any]]:
-    """One row per (held-out segment, method)."""
+    """One row per (held-out segment, method): its scores, its still-drift over the truth's
+    still moments and, for IONet and PDR, what three inserted 20 s rests do (core.stops)."""
     k = fit_weinberg(train).k
-    detectors = {"": None, **(DETECTORS if bias else {})}
+    pool = pools(test + train)
     rows = []
     for rec in test:
         assert rec.gt is not None
-        tracks = {"still": still(rec)}
-        for name, params in detectors.items():
-            tail = f"_{name}" if name else ""
-            registry.bias_attachments = frozenset(ATTACHMENTS) if params else frozenset()
-            src = rec
-            if params:
-                registry.bias_params = params
-                # The same causal estimate the tracker makes, on the segment's grid samples.
-                src = replace(rec, gyro=rec.gyro - GyroBias(params).push(rec.imu))
-            tracks[f"pdr{tail}"] = pdr(src, k=k)
-            for variant, attachments in VARIANTS.items():
-                registry.drift_attachments = attachments
-                model = ionet_track(registry, rec)
-                tracks[f"ionet_{variant}{tail}"] = model
-                tracks[f"gt_length_{variant}{tail}"] = oracle(model, rec, "direction")
-            if not params:
-                # The model's length along the true direction (it hardly sees the bias).
+        still_of = device_still(rec, pool[rec.source])
+        tracks = {"still": still(rec), "pdr": pdr(rec, k=k)}
+        methods: dict[str, Method] = {"pdr": lambda r: pdr(r, k=k)}
+        for variant, (drift, bias) in ADDONS.items():
+            _set(registry, drift, bias)
+            model = ionet_track(registry, rec)
+            tracks[f"ionet_{variant}"] = model
+            tracks[f"gt_length_{variant}"] = oracle(model, rec, "direction")
+            if variant == "plain":  # the model's length along the true direction
                 tracks["gt_direction"] = oracle(model, rec, "length")
+            methods[f"ionet_{variant}"] = partial(_variant_track, registry, drift, bias, True)
+        _set(registry, False, False, motion=False)
+        tracks["ionet_nomotion"] = ionet_track(registry, rec)
+        methods["ionet_nomotion"] = partial(_variant_track, registry, False, False, False)
         for method, traj in tracks.items():
             s = score(compare(traj, rec.gt))
-            rows.append(
-                {
-                    "sequence": rec.name,
-                    "source": rec.source,
-                    "attachment": rec.attachment,
-                    "fold": fold,
-                    "method": method,
-                    "duration_s": float(rec.t[-1] - rec.t[0]),
-                    **asdict(s),
-                }
-            )
+            moved, minutes = still_drift(traj, rec.gt)
+            row = {
+                "sequence": rec.name,
+                "source": rec.source,
+                "attachment": rec.attachment,
+                "fold": fold,
+                "method": method,
+                "duration_s": float(rec.t[-1] - rec.t[0]),
+                **asdict(s),
+                "still_moved_m": moved,
+                "still_min": minutes,
+            }
+            if method in methods:
+                e = rest_effect(methods[method], rec, still_of, plain=traj)
+                row |= {"rest_added_m": max(e.added_m), "rest_ate_growth_pct": e.growth_pct}
+            rows.append(row)
     return rows
 
 
-def run_fold(
-    cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool, bias: bool = True
-) -> list[dict]:
+def _variant_track(
+    registry: ModelRegistry, drift: bool, bias: bool, motion: bool, rec: Recording
+) -> Trajectory:
+    _set(registry, drift, bias, motion)
+    return ionet_track(registry, rec)
+
+
+def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) -> list[dict]:
     """Train (unless a checkpoint is there), export and score one fold; rows also to disk."""
     logging.basicConfig(
         level=logging.INFO,
@@ -159,7 +170,7 @@ def run_fold(
     registry = export_fold(run)
     test = grid(select(recs, "test", table))
     train = grid(select(recs, "train", table))
-    rows = score_fold(registry, test, train, fold, bias)
+    rows = score_fold(registry, test, train, fold)
     (run / "scores.json").write_text(json.dumps(rows, indent=1))
     log.info("done in %.0f s: %d held-out segments", time.monotonic() - t0, len(test))
     return rows

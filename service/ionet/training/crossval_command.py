@@ -46,14 +46,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="fold k trains with seed + k")
     p.add_argument("--dropout", type=float, default=0.25, help="LSTM dropout")
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled decay")
-    p.add_argument(
-        "--gyro-bias",
-        choices=("off", "on", "choose"),
-        default="choose",
-        help="gyro bias at rest (core.bias): off (not scored), on (the at-rest detector for "
-        "every attachment), choose (the detector saving the most ATE outside the test split, "
-        "on where it lowers the mean; default %(default)s)",
-    )
     p.set_defaults(run=run)
 
 
@@ -61,9 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from ionet.core.split import load_split
     from ionet.training.crossval import run_fold
     from ionet.training.crossval_report import (
-        bias_markdown,
-        choose_bias,
-        choose_drift,
+        addons_markdown,
+        choose_addons,
         markdown,
         plot,
         resolve,
@@ -97,29 +88,13 @@ def run(args: argparse.Namespace) -> int:
     (args.out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     ctx = mp.get_context("spawn")  # torch and onnxruntime threads do not survive fork
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-        futures = [
-            pool.submit(
-                run_fold, cfg, args.data, args.out, f, args.retrain, args.gyro_bias != "off"
-            )
-            for f in folds
-        ]
+        futures = [pool.submit(run_fold, cfg, args.data, args.out, f, args.retrain) for f in folds]
         rows = [r for fut in futures for r in fut.result()]
-    split = load_split()
-    drift = choose_drift(rows, split)
-    bias = choose_bias(rows, split, drift["attachments"], args.gyro_bias)
-    summary = {
-        "heading_drift": drift,
-        "gyro_bias": bias,
-        "groups": summarise(resolve(rows, drift["attachments"], bias["attachments"])),
-    }
+    choice = choose_addons(rows, load_split())
+    summary = {"addons": choice, "groups": summarise(resolve(rows, choice["attachments"]))}
     (args.out / "rows.json").write_text(json.dumps(rows, indent=1))
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
-    table = markdown(summary["groups"])
-    table += f"\nHeading drift elimination on: {', '.join(drift['attachments']) or 'none'}\n"
-    chosen = ", ".join(f"{a} ({d})" for a, d in bias["attachments"].items())
-    table += f"Gyro bias on: {chosen or 'none'}\n"
-    if args.gyro_bias != "off":
-        table += bias_markdown(rows, drift["attachments"])
+    table = markdown(summary["groups"]) + addons_markdown(choice)
     (args.out / "crossval.md").write_text(table)
     plot(summary["groups"], args.out / "crossval.png")
     print(table)

@@ -10,8 +10,19 @@ from typing import Any
 
 import numpy as np
 
+from ionet.core.recording import ATTACHMENTS
+
 BOOTSTRAP = 2000
 METRICS = ("ate", "rpe10")
+# The heading add-on variants every held-out segment is scored with (crossval.score_fold):
+# (heading drift elimination, core.drift; gyro bias from verified rest, core.bias). "plain" is
+# the gyro's own heading with the model's lengths.
+ADDONS: dict[str, tuple[bool, bool]] = {
+    "plain": (False, False),
+    "drift": (True, False),
+    "bias": (False, True),
+    "drift_bias": (True, True),
+}
 
 
 def base_name(sequence: str) -> str:
@@ -19,68 +30,55 @@ def base_name(sequence: str) -> str:
     return sequence.split("[")[0]
 
 
-def choose_drift(rows: list[dict[str, Any]], split: dict[str, Any]) -> dict[str, Any]:
-    """Attachments for which drift elimination lowers mean ATE, judged only on recordings
-    outside the test split (cross-validated scores, so no recording judges its own model)."""
-    seen: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+# A heading add-on ships for an attachment only if it lowers the mean ATE and no segment's ATE
+# exceeds plain gyro heading's by more than this: users see single walks, not means.
+WORST_RATIO = 1.10
+
+
+def choice_group(attachment: str) -> str:
+    """The manifest attachment whose settings a segment judges: RIDI "body" has no class of
+    its own, and the service runs it as handheld where the classifier says so."""
+    return attachment if attachment in ATTACHMENTS else "handheld"
+
+
+def choose_addons(rows: list[dict[str, Any]], split: dict[str, Any]) -> dict[str, Any]:
+    """Per attachment, the add-on variant (crossval.ADDONS) with the lowest mean ATE among
+    those that lower plain's mean and keep every segment within `WORST_RATIO` of plain's ATE,
+    judged on recordings outside the test split (cross-validated scores, so no recording
+    judges its own model); "plain" where none passes."""
+    ate: dict[str, dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
     for r in rows:
-        if r["method"].startswith("ionet_") and split.get(base_name(r["sequence"])) != "test":
-            seen[r["attachment"]][r["method"]].append(r["ate"])
-    means = {a: {m: float(np.mean(v)) for m, v in per.items()} for a, per in sorted(seen.items())}
-    chosen = [a for a, m in means.items() if m["ionet_drift"] < m["ionet_nodrift"]]
-    return {"attachments": chosen, "mean_ate_outside_test": means}
+        variant = r["method"].removeprefix("ionet_")
+        if variant in ADDONS and split.get(base_name(r["sequence"])) != "test":
+            ate[choice_group(r["attachment"])][variant][r["sequence"]] = r["ate"]
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    chosen: dict[str, str] = {}
+    for a, per in sorted(ate.items()):
+        seqs = sorted(per["plain"])
+        plain = np.array([per["plain"][q] for q in seqs])
+        table[a] = {}
+        for variant, got in per.items():
+            v = np.array([got[q] for q in seqs])
+            worst = float(np.max(v / np.maximum(plain, 1e-9)))
+            table[a][variant] = {
+                "mean": float(v.mean()),
+                "worst_ratio": worst,
+                "passes": variant == "plain"
+                or bool(v.mean() < plain.mean() and worst <= WORST_RATIO),
+            }
+        passing = [v for v, d in table[a].items() if d["passes"]]
+        chosen[a] = min(passing, key=lambda v: table[a][v]["mean"])
+    return {"attachments": chosen, "outside_test": table, "worst_ratio": WORST_RATIO}
 
 
-def choose_bias(
-    rows: list[dict[str, Any]], split: dict[str, Any], drift: list[str], mode: str = "choose"
-) -> dict[str, Any]:
-    """Gyro bias (core.bias) on top of the drift choice, judged on recordings outside the test
-    split. A device has one gyro and the manifest one detector, switched on per attachment:
-    "choose" takes the detector whose attachments (those where it lowers mean ATE) save the
-    most ATE in total; "on" the at-rest detector for every attachment; "off" none."""
-    seen: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        a, m = r["attachment"], r["method"]
-        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
-        outside = split.get(base_name(r["sequence"])) != "test"
-        if outside and (m == stem or m.startswith(f"{stem}_")):
-            seen[a][m.removeprefix(stem).removeprefix("_") or "off"].append(r["ate"])
-    means = {a: {d: float(np.mean(v)) for d, v in per.items()} for a, per in sorted(seen.items())}
-    saved: dict[str, float] = defaultdict(float)  # total ATE saved per detector [m]
-    helps: dict[str, list[str]] = defaultdict(list)
-    for a, per in seen.items():
-        for d, v in per.items():
-            if d != "off" and np.mean(v) < np.mean(per["off"]):
-                saved[d] += float(np.sum(per["off"]) - np.sum(v))
-                helps[d].append(a)
-    detector = None
-    if mode == "on":
-        detector, helps["rest"] = "rest", sorted(seen)
-    elif mode == "choose" and saved:
-        detector = max(saved, key=lambda d: saved[d])
-    chosen = {a: detector for a in sorted(helps[detector])} if detector else {}
-    return {
-        "detector": detector,
-        "attachments": chosen,
-        "ate_saved_outside_test": dict(saved),
-        "mean_ate_outside_test": means,
-    }
-
-
-def resolve(
-    rows: list[dict[str, Any]], drift: list[str], bias: dict[str, str] | None = None
-) -> list[dict[str, Any]]:
+def resolve(rows: list[dict[str, Any]], chosen: dict[str, str]) -> list[dict[str, Any]]:
     """Rows with "ionet" and "gt_length" taken from the variant chosen per attachment."""
-    bias = bias or {}
     out = []
     for r in rows:
-        m, a = r["method"], r["attachment"]
+        want = chosen.get(choice_group(r["attachment"]), "plain")
         for stem in ("ionet", "gt_length"):
-            if m.startswith(f"{stem}_"):
-                want = "drift" if a in drift else "nodrift"
-                want += f"_{bias[a]}" if a in bias else ""
-                if m == f"{stem}_{want}":
-                    out.append({**r, "method": stem})
+            if r["method"] == f"{stem}_{want}":
+                out.append({**r, "method": stem})
         out.append(r)
     return out
 
@@ -97,50 +95,6 @@ def _paired_ratio(a: np.ndarray, b: np.ndarray, seed: int = 0) -> tuple[float, f
 def _column(by_seq: dict[str, dict[str, Any]], seqs: list[str], metric: str) -> np.ndarray:
     got = [by_seq[q][metric] for q in seqs]
     return np.array([np.nan if v is None else v for v in got], dtype=np.float64)
-
-
-def bias_markdown(rows: list[dict[str, Any]], drift: list[str]) -> str:
-    """Mean ATE and RPE10 per group with each gyro bias detector or none ("off"), for IONet
-    (the drift choice applied) and PDR on the same corrected gyro; with a detector, also its
-    ratio to "off" on the same segments [paired bootstrap 95 % interval]."""
-    detectors = sorted(
-        {r["method"].removeprefix("pdr_") for r in rows if r["method"].startswith("pdr_")}
-    )
-    cols = ["off", *detectors]
-    per: dict[str, dict[str, dict[str, dict[str, Any]]]] = defaultdict(lambda: defaultdict(dict))
-    for r in rows:
-        a, m = r["attachment"], r["method"]
-        stem = f"ionet_{'drift' if a in drift else 'nodrift'}"
-        for d in cols:
-            tail = "" if d == "off" else f"_{d}"
-            for method, name in ((f"{stem}{tail}", "ionet"), (f"pdr{tail}", "pdr")):
-                if m == method:
-                    for g in (r["source"], f"{r['source']}/{a}", "all"):
-                        per[g][f"{name}:{d}"][r["sequence"]] = r
-    order = sorted(per, key=lambda g: (g == "all", "/" in g, g))
-    head = " | ".join(f"{n} {d}" for n in ("IONet", "PDR") for d in cols)
-    lines = []
-    for metric, title in (("ate", "ATE [m]"), ("rpe10", "RPE10 [m]")):
-        lines += [
-            f"\nGyro bias, {title}: mean over held-out segments by detector (off: none); "
-            "(detector / off [paired 95 % interval])\n",
-            f"| group | n | {head} |",
-            "|---|---|" + "---|" * (2 * len(cols)),
-        ]
-        for g in order:
-            seqs = sorted(per[g]["ionet:off"])
-            cells = []
-            for n in ("ionet", "pdr"):
-                off = _column(per[g][f"{n}:off"], seqs, metric)
-                for d in cols:
-                    v = _column(per[g][f"{n}:{d}"], seqs, metric)
-                    cell = f"{np.nanmean(v):.2f}" if np.isfinite(v).any() else "-"
-                    if d != "off" and np.isfinite(v).any():
-                        ratio, lo, hi = _paired_ratio(v, off)
-                        cell += f" ({ratio:.2f} [{lo:.2f}, {hi:.2f}])"
-                    cells.append(cell)
-            lines.append(f"| {g} | {len(seqs)} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
 
 
 def _resample_means(values: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -171,6 +125,11 @@ def summarise_group(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]
                 np.nanpercentile(boot, [2.5, 97.5]) if np.isfinite(boot).any() else (np.nan,) * 2
             )
             out["methods"][method][m] = {"mean": float(np.nanmean(v)), "ci": [float(lo), float(hi)]}
+    if "ionet_plain" in values:  # the worst segment against plain gyro heading
+        ratio = values["ionet"]["ate"] / np.maximum(values["ionet_plain"]["ate"], 1e-9)
+        worst = int(np.nanargmax(ratio))
+        out["worst_vs_plain"] = {"ratio": float(ratio[worst]), "sequence": seqs[worst]}
+    out["stops"] = stops(rows)
     for base in ("pdr", "still"):
         out["ratios"][base] = {}
         for m in METRICS:
@@ -187,6 +146,26 @@ def summarise_group(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]
                 "ratio": float(a.mean() / b.mean()),
                 "ci": [float(lo), float(hi)],
             }
+    return out
+
+
+def stops(rows: list[dict[str, Any]]) -> dict[str, dict[str, float | None]]:
+    """Per method with the measures (core.stops): metres moved per minute of the truth's
+    stillness over all segments, the most one inserted rest added, and the largest ATE growth
+    the inserted rests caused (None where not measured)."""
+    out: dict[str, dict[str, float | None]] = {}
+    for method in ("ionet", "ionet_nomotion", "pdr"):
+        mine = [r for r in rows if r["method"] == method and "still_min" in r]
+        if not mine:
+            continue
+        minutes = sum(r["still_min"] for r in mine)
+        rested = [r for r in mine if r.get("rest_added_m") is not None]
+        out[method] = {
+            "still_min": minutes,
+            "still_m_per_min": sum(r["still_moved_m"] for r in mine) / minutes if minutes else None,
+            "rest_added_max_m": max((r["rest_added_m"] for r in rested), default=None),
+            "rest_growth_max_pct": max((r["rest_ate_growth_pct"] for r in rested), default=None),
+        }
     return out
 
 
@@ -211,15 +190,25 @@ def _ratio(d: dict[str, Any]) -> str:
     return f"**{d['ratio']:.2f}** [{lo:.2f}, {hi:.2f}]"
 
 
+def _worst(s: dict[str, Any]) -> str:
+    w = s.get("worst_vs_plain")
+    return f"{w['ratio']:.2f} ({w['sequence']})" if w else "-"
+
+
+def _num(v: float | None, fmt: str = ".2f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
 def markdown(summary: dict[str, Any]) -> str:
-    """Two tables (ATE, RPE10): means with 95 % intervals, ratios, and the oracle split."""
+    """Two tables (ATE, RPE10): means with 95 % intervals, ratios, the oracle split and the
+    worst segment against plain gyro heading; then the stops table."""
     lines = []
     for m, title in (("ate", "ATE [m]"), ("rpe10", "RPE10 [m]")):
         lines += [
             f"\n{title}, mean over held-out segments [bootstrap 95 % interval]\n",
             "| group | n | IONet | PDR | still | IONet / PDR | IONet / still | "
-            "oracle: true direction | oracle: true length |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "oracle: true direction | oracle: true length | worst segment, ATE / plain |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for g, s in summary.items():
             me = s["methods"]
@@ -227,8 +216,43 @@ def markdown(summary: dict[str, Any]) -> str:
                 f"| {g} | {s['n']} | {_cell(me['ionet'][m])} | {_cell(me['pdr'][m])} | "
                 f"{_cell(me['still'][m])} | {_ratio(s['ratios']['pdr'][m])} | "
                 f"{_ratio(s['ratios']['still'][m])} | {me['gt_direction'][m]['mean']:.2f} | "
-                f"{me['gt_length'][m]['mean']:.2f} |"
+                f"{me['gt_length'][m]['mean']:.2f} | {_worst(s) if m == 'ate' else '-'} |"
             )
+    lines += [
+        "\nStops (core.stops): metres moved per minute the truth stands still (its minutes), "
+        "and with three 20 s rests inserted into each walk the most one rest added and the "
+        "largest growth of a walk's ATE\n",
+        "| group | still min | IONet m/min | no motion stage m/min | PDR m/min | "
+        "IONet rest adds, max m | IONet ATE growth, max % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g, s in summary.items():
+        st = s["stops"]
+        io, off, pd = (st.get(k, {}) for k in ("ionet", "ionet_nomotion", "pdr"))
+        lines.append(
+            f"| {g} | {_num(io.get('still_min'), '.1f')} | {_num(io.get('still_m_per_min'))} | "
+            f"{_num(off.get('still_m_per_min'))} | {_num(pd.get('still_m_per_min'))} | "
+            f"{_num(io.get('rest_added_max_m'))} | {_num(io.get('rest_growth_max_pct'), '+.1f')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def addons_markdown(choice: dict[str, Any]) -> str:
+    """The add-on choice: per attachment and variant, mean ATE outside the test split, the
+    worst segment's ATE / plain's, and whether it passes."""
+    lines = [
+        f"\nHeading add-ons outside the test split: mean ATE [m] (worst segment / plain; "
+        f"passes: lower mean, no segment over {choice['worst_ratio']:.2f} x plain)\n",
+        "| attachment | " + " | ".join(ADDONS) + " | shipped |",
+        "|---|" + "---|" * (len(ADDONS) + 1),
+    ]
+    for a, per in choice["outside_test"].items():
+        cells = []
+        for v in ADDONS:
+            d = per.get(v)
+            mark = "" if d is None or d["passes"] else " ✗"
+            cells.append("-" if d is None else f"{d['mean']:.2f} ({d['worst_ratio']:.2f}){mark}")
+        lines.append(f"| {a} | " + " | ".join(cells) + f" | {choice['attachments'][a]} |")
     return "\n".join(lines) + "\n"
 
 

@@ -19,6 +19,7 @@ from ionet.core.labels import MIN_MOVE_M, headings, polar_labels, positions_at
 from ionet.core.readers import find_recordings
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.resample import resample, resample_recording_segments
+from ionet.core.rest import StillNoise, noise_only, rest_samples, still_noise
 from ionet.core.split import select
 from ionet.core.windows import STRIDE, WINDOW, stride_ends, windows_at
 
@@ -28,6 +29,14 @@ LABEL_KINDS: tuple[str, ...] = ("travel", "smoothed")
 # Heading of "smoothed" labels: the travel direction over the last second, about one gait cycle
 # (two steps at ~1.8 Hz), which averages out the side-to-side sway of single steps.
 SMOOTH_SPAN = 100
+# Share of training windows (with `rest`) given a rest: 30 % of them wholly at rest, 25 %
+# stopping in the last half second (the strides a stop is felt in before the motion detector
+# holds the pose), 20 % stopping earlier, 25 % setting off after one (the walk's own label: the
+# length must not lag behind the steps). Walks in these datasets rarely stop (ADVIO never), so
+# without them the network has hardly seen a phone lying still, nor a walker stop or set off.
+REST_SHARE = 0.2
+# The attitude a rest starts at: the mean specific force of the last half second before it.
+_ATTITUDE_SPAN = 50
 
 
 @dataclass
@@ -183,12 +192,13 @@ class Augment:
     bias: bool = False  # acc N(0, 0.1 m/s^2), gyro N(0, 0.005 rad/s) per axis
     scale: bool = False  # 1 + N(0, 0.02) per axis
     jitter: bool = False  # clock rate and timestamp jitter through the resampler (per epoch)
+    rest: bool = False  # windows ending at rest, from real still seconds, labelled no motion
 
     @classmethod
     def parse(cls, text: str) -> Augment:
         names = [s for s in text.split(",") if s and s != "none"]
         if names == ["all"]:
-            names = ["rotation", "bias", "scale", "jitter"]
+            names = list(cls.__dataclass_fields__)
         known = list(cls.__dataclass_fields__)
         bad = set(names) - set(known)
         if bad:
@@ -199,7 +209,8 @@ class Augment:
         return [n for n in self.__dataclass_fields__ if getattr(self, n)]
 
     def apply(self, w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Perturbed copy of raw windows [B,T,6] (float64)."""
+        """Perturbed copy of raw windows [B,T,6] (float64); `rest` is the Sampler's (it
+        needs the tracks' still seconds)."""
         w = np.array(w, dtype=np.float64)
         b = len(w)
         if self.rotation:
@@ -242,6 +253,13 @@ class Sampler:
         self.keep = max(1, train_stride // STRIDE)  # one window in `keep` strides per epoch
         self.augment = augment
         self.offset = offset
+        # Still moments per source (a device), for rest windows with that device's own noise.
+        found: dict[str, list[StillNoise]] = {}
+        for tr in tracks if augment.rest else []:
+            if (still := still_noise(tr.imu)) is not None:
+                found.setdefault(tr.source, []).append(still)
+        self.still = {src: StillNoise.pooled(parts) for src, parts in found.items()}
+        self.any_still = StillNoise.pooled([p for parts in found.values() for p in parts])
 
     def epoch_tracks(self, rng: np.random.Generator) -> list[Track]:
         if not self.augment.jitter:
@@ -265,9 +283,41 @@ class Sampler:
             rows = order[lo : lo + batch]
             w = np.stack([windows_at(tracks[i].imu, tracks[i].ends[[k]])[0] for i, k in rows])
             y = np.stack([tracks[i].labels(self.label_kind)[k] for i, k in rows])
+            if self.augment.rest:
+                w, y = self.rest_windows(w, y, [tracks[i].source for i in rows[:, 0]], rng)
             if any(self.augment.names()):
                 w = self.augment.apply(w, rng)
             yield w, y
+
+    def rest_windows(
+        self, w: np.ndarray, y: np.ndarray, sources: list[str], rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A `REST_SHARE` of the windows given a rest: ending at rest (from within the last
+        stride up to the whole window), labelled with the stride's walking part only (0 for a
+        stride wholly at rest), or starting at rest and walking from up to a stride before the
+        end, labelled as walked. The rest samples are the window's own device's still moments
+        where its source has any, else every source's, else `noise_only`'s."""
+        w, y = np.array(w, dtype=np.float64), np.array(y, dtype=np.float64)
+        size = w.shape[1]
+        for i in np.flatnonzero(rng.random(len(w)) < REST_SHARE):
+            still = self.still.get(sources[i]) or self.any_still or noise_only(rng)
+            kind = rng.random()
+            if kind >= 0.75:  # setting off: rest, then the walk's last samples
+                n = int(rng.integers(STRIDE, size - STRIDE))
+                up = w[i, n : n + _ATTITUDE_SPAN, :3].mean(axis=0)
+                w[i, :n] = rest_samples(still, n, up, rng)
+                continue
+            if kind < 0.3:
+                n = size
+            elif kind < 0.55:
+                n = int(rng.integers(STRIDE // 2, 5 * STRIDE))
+            else:
+                n = int(rng.integers(5 * STRIDE, size))
+            before = w[i, : size - n] if n < size else w[i]
+            up = before[-_ATTITUDE_SPAN:, :3].mean(axis=0)
+            w[i, size - n :] = rest_samples(still, n, up, rng)
+            y[i] *= max(STRIDE - n, 0) / STRIDE  # the stride's share walked before the stop
+        return w, y
 
     def count(self) -> int:
         return sum(int(t.valid.sum()) // self.keep for t in self.tracks)

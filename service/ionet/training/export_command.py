@@ -22,9 +22,10 @@ from typing import Any
 import numpy as np
 
 from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
-from ionet.core.bias import DETECTORS
+from ionet.core.bias import GyroBiasParams
 from ionet.core.features import FeatureSpec
 from ionet.core.integrate import integrate
+from ionet.core.motion import MotionParams
 from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS
 from ionet.core.registry import (
@@ -116,13 +117,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="ATTACHMENT",
-        help="subtract the gyro bias estimated at rest (core.bias) for this attachment; repeatable",
-    )
-    p.add_argument(
-        "--gyro-bias-detector",
-        choices=sorted(DETECTORS),
-        default="rest",
-        help="stillness detector of --gyro-bias (core.bias.DETECTORS; default %(default)s)",
+        help="subtract the gyro bias taken while the phone is still (core.bias) for this "
+        "attachment; repeatable",
     )
     p.add_argument(
         "--precision",
@@ -310,11 +306,12 @@ def run(args: argparse.Namespace) -> int:
     manifest["classifier"] = (
         classifier_entry(args.classifier, out) if args.classifier else old_classifier
     )
+    manifest["motion"] = {"params": asdict(MotionParams())}
     manifest["heading_drift"] = {"attachments": sorted(args.drift)} if args.drift else None
     manifest["gyro_bias"] = (
         {
             "attachments": sorted(args.gyro_bias),
-            "params": asdict(DETECTORS[args.gyro_bias_detector]),
+            "params": asdict(GyroBiasParams()),
         }
         if args.gyro_bias
         else None

@@ -18,8 +18,7 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
-from ionet.api.sessions.outbox import Close, Outbox
-from ionet.api.sessions.pose_log import pose_dict
+from ionet.api.sessions.outbox import Close, Outbox, pose_dict
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()

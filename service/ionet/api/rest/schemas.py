@@ -29,6 +29,10 @@ class PoseOut(BaseModel):
     y: float
     psi: float
     attachment: str
+    moving: bool = Field(
+        description="false while the motion detector holds the phone still: the position does "
+        "not move and the attachment keeps its value from before the stop",
+    )
 
 
 class SegmentOut(BaseModel):

@@ -17,6 +17,7 @@ from typing import Any
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.rest.trajectory import TrajectoryJob, parse_job, run
+from ionet.api.sessions.outbox import pose_dict
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import grid_samples
 
@@ -82,10 +83,7 @@ def compute(
     except ApiError as err:
         return Refusal(err.code, err.message)
     out = {
-        "poses": [
-            {"t": p.t, "x": p.x, "y": p.y, "psi": p.psi, "attachment": p.attachment}
-            for p in result.poses
-        ],
+        "poses": [pose_dict(p) for p in result.poses],  # the fields of a stream's poses
         "segments": [{"t0": t0, "t1": t1, "attachment": a} for t0, t1, a in result.segments],
         "model": model,
         "counters": result.counters,

@@ -31,13 +31,27 @@ class Close:
     final: str | None = None
 
 
+def pose_dict(pose: Pose) -> dict[str, object]:
+    """A pose's fields as every answer writes them (REST, the pose log, checkpoints); `moving`
+    a plain bool, whatever the tracker set it from, so that json.dumps takes it."""
+    return {
+        "t": pose.t,
+        "x": pose.x,
+        "y": pose.y,
+        "psi": pose.psi,
+        "attachment": pose.attachment,
+        "moving": bool(pose.moving),
+    }
+
+
 def pose_text(pose: Pose) -> str:
-    """The pose message; the same text as json.dumps of its dict (floats are repr'd alike,
-    and poses are finite), at a fraction of the cost: it is written 10 times a second per
-    device."""
+    """The pose message; the same text as json.dumps of {"type": "pose", **pose_dict(pose)}
+    (floats are repr'd alike, and poses are finite), at a fraction of the cost: it is written
+    10 times a second per device."""
     return (
         f'{{"type": "pose", "t": {pose.t!r}, "x": {pose.x!r}, "y": {pose.y!r}, '
-        f'"psi": {pose.psi!r}, "attachment": {_quoted(pose.attachment)}}}'
+        f'"psi": {pose.psi!r}, "attachment": {_quoted(pose.attachment)}, '
+        f'"moving": {"true" if pose.moving else "false"}}}'
     )
 
 

@@ -11,7 +11,6 @@ import time
 from array import array
 from bisect import bisect_right
 from collections import OrderedDict
-from dataclasses import asdict
 
 from ionet.api.errors import ApiError
 from ionet.api.sessions.outbox import Close, Outbox
@@ -26,14 +25,16 @@ WATCH_QUEUE = 600  # poses queued per watcher (a minute) before the oldest is dr
 class PoseLog:
     """One session's poses, oldest first; `evicted` counts those that fell off the bound.
 
-    Kept as columns (8 bytes per value, an attachment index per pose), not as Pose objects:
-    about 33 bytes a pose instead of ~250, so an hour of 200 devices is 240 MB, not 1.8 GB.
+    Kept as columns (8 bytes per value, an attachment index and a moving flag per pose), not
+    as Pose objects: about 34 bytes a pose instead of ~250, so an hour of 200 devices is
+    245 MB, not 1.8 GB.
     """
 
     def __init__(self, session: str) -> None:
         self.session = session
         self.columns = tuple(array("d") for _ in range(4))  # t, x, y, psi
         self.kinds = bytearray()  # index into self.attachments, per pose
+        self.moving = bytearray()  # 1 moving, 0 held still by the motion detector, per pose
         self.attachments: list[str] = []
         self.evicted = 0
 
@@ -50,12 +51,14 @@ class PoseLog:
             y.append(p.y)
             psi.append(p.psi)
             self.kinds.append(self.attachments.index(p.attachment))
+            self.moving.append(1 if p.moving else 0)
         # Trim in blocks of a tenth of the bound, so trimming costs O(1) per pose.
         excess = len(self) - LOG_POSES
         if excess >= LOG_POSES // 10:
             for col in self.columns:
                 del col[:excess]
             del self.kinds[:excess]
+            del self.moving[:excess]
             self.evicted += excess
 
     def since(self, t: float | None) -> list[Pose]:
@@ -63,13 +66,9 @@ class PoseLog:
         ts, xs, ys, psis = self.columns
         start = 0 if t is None else bisect_right(ts, t)  # a session's times only increase
         return [
-            Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]])
+            Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]], self.moving[i] == 1)
             for i in range(start, len(self))
         ]
-
-
-def pose_dict(pose: Pose) -> dict[str, object]:
-    return asdict(pose)
 
 
 class DevicePoses:

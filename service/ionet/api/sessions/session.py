@@ -17,7 +17,7 @@ import time
 import uuid
 import zlib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from math import isfinite
 from typing import Any
 
@@ -30,7 +30,7 @@ from ionet.api.errors import ApiError, Code, draining
 from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
 from ionet.api.sessions.fairness import WindowBucket
-from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.sessions.outbox import Close, Outbox, pose_dict
 from ionet.api.state import StateStore
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.registry import ModelRegistry
@@ -118,6 +118,7 @@ class Session:
         if state.get("v") != STATE_VERSION or state.get("device_id") != self.device_id:
             raise ValueError("checkpoint of another version or device")
         tracker = Tracker.from_state(state["tracker"], self.registry)
+        # A checkpoint from before poses had `moving` loads as moving (the field's default).
         unsent = [Pose(**p) for p in state["unsent"]]
         self.tracker = tracker
         self.outbox.dropped = int(state["dropped_poses"])
@@ -275,7 +276,7 @@ class Session:
             "session": self.id,
             "resume_t": tracker["resampler"]["last_t"],
             "dropped_poses": self.outbox.dropped,
-            "unsent": [asdict(p) for p in self.outbox.queued()],
+            "unsent": [pose_dict(p) for p in self.outbox.queued()],
             "tracker": tracker,
             "saved_at": time.time(),
         }

@@ -1,0 +1,100 @@
+"""Is the phone moving? A stationary detector on every window, with hysteresis.
+
+The zero-velocity detectors of foot-mounted inertial navigation (Skog et al., "Zero-velocity
+detection: an algorithm evaluation", IEEE TBME 2010) test the recent samples' acceleration
+moving variance and angular-rate energy against thresholds; this one does the same on the last
+`span` grid samples of each window (0.3 s):
+
+* the root of the summed per-axis variances of the specific force (steps, handling),
+* the same of the angular rate (tremor, swinging),
+* the magnitude of the mean angular rate (a smooth turn is not rest; phone gyro biases stay
+  well under it).
+
+A phone becomes still after `enter` consecutive quiet strides (all three under their quiet
+thresholds), or at once when its last `hush_span` samples are hushed (half the tolerance over
+half the span: a stop is seen a stride or two after it, not four), and moving again at the
+first loud stride (acceleration or rotation over the higher loud thresholds in those last
+samples, or turning): a hand's tremor or a pause at a door neither flickers the state nor
+ends a rest, and the first step ends it within a stride. The thresholds sit under every
+walking stride of the train and val recordings of OxIOD, ADVIO and RIDI (0 of 43,000 strides
+moving faster than 0.3 m/s by the ground truth were held still; docs/motion.md).
+
+While still the tracker holds the position and the heading (no length, no turn), keeps the
+attachment from before the stop, and takes the gyro's bias from those strides (core.bias).
+The state is two numbers, advanced window by window in stream order, so any chunking of the
+samples gives the same states as one batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MotionParams:
+    span: int = 30  # grid samples each test looks back (0.3 s)
+    enter: int = 2  # consecutive quiet strides before the phone is still
+    acc_quiet: float = 0.10  # m/s^2, root of the summed per-axis variances
+    gyro_quiet: float = 0.05  # rad/s, the same for the gyro
+    acc_loud: float = 0.15  # m/s^2: over it a still phone is moving again
+    gyro_loud: float = 0.08  # rad/s
+    max_rate: float = 0.10  # rad/s, |mean angular rate|: above it the phone turns
+    hush_span: int = 15  # grid samples of the hushed and loud tests
+    acc_hush: float = 0.05  # m/s^2: under it (and gyro_hush) still at once
+    gyro_hush: float = 0.03  # rad/s
+
+
+def quietness(recent: np.ndarray) -> tuple[float, float, float]:
+    """(acc spread m/s^2, gyro spread rad/s, |mean rate| rad/s) of grid samples [n, 6]."""
+    var = recent.var(axis=0)
+    rate = recent[:, 3:6].mean(axis=0)
+    return (
+        float(np.sqrt(var[:3].sum())),
+        float(np.sqrt(var[3:6].sum())),
+        float(np.sqrt(rate @ rate)),
+    )
+
+
+@dataclass
+class MotionDetector:
+    params: MotionParams = field(default_factory=MotionParams)
+    still: bool = False
+    quiet: int = 0  # consecutive quiet strides while moving (see restart)
+    run: int = 0  # strides since the phone became still (0 while moving)
+    still_strides: int = 0  # strides held still so far
+
+    def restart(self) -> None:
+        """A new segment (a stream's start, a gap): no state to keep, so its first quiet stride
+        is enough; a phone put down before the stream starts is still from its first pose."""
+        self.still, self.quiet, self.run = False, self.params.enter - 1, 0
+
+    def update(self, recent: np.ndarray) -> bool:
+        """Whether the phone moves in the stride whose window ends with `recent`: its last
+        `span` grid samples, or as many as its segment has (at least a stride's)."""
+        p = self.params
+        # The loud and hushed tests look at the last samples only, so the walk before a stop
+        # does not end the rest the hushed test began.
+        h_acc, h_gyro, h_rate = quietness(recent[-p.hush_span :])
+        if self.still:
+            if h_acc > p.acc_loud or h_gyro > p.gyro_loud or h_rate > p.max_rate:
+                self.still, self.quiet = False, 0
+        elif h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate:
+            self.still = True
+        else:
+            acc, gyro, rate = quietness(recent)
+            quiet = acc < p.acc_quiet and gyro < p.gyro_quiet and rate < p.max_rate
+            self.quiet = self.quiet + 1 if quiet else 0
+            self.still = self.quiet >= p.enter
+        self.run = self.run + 1 if self.still else 0
+        self.still_strides += self.still
+        return not self.still
+
+    def state_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> MotionDetector:
+        return cls(**{**state, "params": MotionParams(**state["params"])})
