@@ -34,6 +34,9 @@ def test_example_runs(server: Server, index: int, tmp_path: Path) -> None:
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "poses" in done.stdout
+    if index == 0:  # "a phone lying still": it stays put, held still from its first pose
+        poses = [line for line in done.stdout.splitlines() if " s  x=" in line]
+        assert poses and all(line.endswith("x=0.00 y=0.00 still") for line in poses)
 
 
 def test_examples_pass_mypy_strict(tmp_path: Path) -> None:

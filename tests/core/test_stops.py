@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from ionet.core.baselines.still import still
 from ionet.core.integrate import Trajectory
+from ionet.core.ionet_method import ionet
 from ionet.core.labels import positions_at
-from ionet.core.stops import insert_rests, rest_effect, still_drift, walk_times
+from ionet.core.readers import find_recordings
+from ionet.core.resample import resample_recording_segments
+from ionet.core.stops import device_still, insert_rests, rest_effect, still_drift, walk_times
 from ionet.core.synthetic import synthesize
 
 
@@ -43,3 +48,13 @@ def test_standing_still_loses_nothing_to_the_rests() -> None:
     effect = rest_effect(still, walk, None)
     assert effect.added_m == (0.0, 0.0, 0.0)
     assert effect.ate_with_rests == effect.ate and effect.growth_pct == 0.0
+
+
+def test_a_real_walk_with_three_rests_holds_them(data_root: Path) -> None:
+    """Done when of the motion issue: each 20 s rest inserted into a real walk (the device's
+    own still moments) adds at most 0.1 m, and the walk's ATE grows by at most 5 %."""
+    recs = find_recordings(data_root / "oxiod" / "multi users" / "user2")
+    walk = next(s for r in recs if r.name.endswith("/4") for s in resample_recording_segments(r))
+    effect = rest_effect(lambda r: ionet(r, "true"), walk, device_still(walk, None))
+    assert max(effect.added_m) <= 0.1
+    assert effect.growth_pct <= 5.0
