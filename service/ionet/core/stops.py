@@ -6,8 +6,8 @@ Two measures, for any method (a function of a recording to a trajectory):
   second before and the second after), the estimate's own movement, in metres per minute of
   such stillness. Recordings rarely stop (ADVIO never), so also:
 * `rest_effect`: the walk with `count` rests of `rest_s` inserted at evenly spaced times, made
-  of real still seconds (core.rest) turned to the phone's attitude at each cut; the ground truth
-  holds its position through each rest. It reports what each rest adds (the estimate's
+  of the device's own still moments (core.stillness) at the phone's attitude at each cut; the
+  truth holds its position through each rest. It reports what each rest adds (the estimate's
   displacement across it, less the truth's between the same poses: the stride a rest cuts
   into was partly walked) and the walk's ATE with the rests, scored on the walk's own times
   (rest poses left out, later ones shifted back), beside the ATE without them.
@@ -24,7 +24,7 @@ from ionet.core.integrate import Trajectory
 from ionet.core.labels import positions_at
 from ionet.core.metrics import ate, compare
 from ionet.core.recording import GroundTruth, Recording
-from ionet.core.rest import StillNoise, noise_only, rest_samples, still_noise
+from ionet.core.stillness import StillNoise, noise_only, rest_samples, still_noise
 
 STILL_M = 0.05  # ground truth moving less than this in a second is standing still
 REST_S = 20.0
@@ -64,7 +64,7 @@ def insert_rests(
     rec: Recording, at: list[float], rest_s: float, still: StillNoise | None, seed: int = 0
 ) -> tuple[Recording, list[tuple[float, float]]]:
     """`rec` (on a uniform grid) with a rest of `rest_s` at each time in `at`, made of the
-    device's `still` moments (`core.rest.noise_only` where None), and each rest's (start,
+    device's `still` moments (`core.stillness.noise_only` where None), and each rest's (start,
     end) on the new clock."""
     rng = np.random.default_rng(seed)
     still = still or noise_only(rng)

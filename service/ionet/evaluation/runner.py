@@ -14,7 +14,7 @@ from ionet.core.integrate import Trajectory
 from ionet.core.metrics import Comparison, compare, score
 from ionet.core.recording import Recording
 from ionet.core.resample import resample_recording_segments
-from ionet.core.rest import StillNoise
+from ionet.core.stillness import StillNoise
 from ionet.core.stops import device_still, pools, rest_effect, still_drift
 
 UNKNOWN = "unknown"  # attachment of a recording that does not say

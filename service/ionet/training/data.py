@@ -19,8 +19,8 @@ from ionet.core.labels import MIN_MOVE_M, headings, polar_labels, positions_at
 from ionet.core.readers import find_recordings
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.resample import resample, resample_recording_segments
-from ionet.core.rest import StillNoise, noise_only, rest_samples, still_noise
 from ionet.core.split import select
+from ionet.core.stillness import StillNoise, noise_only, rest_samples, still_noise
 from ionet.core.windows import STRIDE, WINDOW, stride_ends, windows_at
 
 SOURCES: tuple[str, ...] = ("oxiod", "advio", "ridi")

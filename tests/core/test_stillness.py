@@ -6,7 +6,7 @@ import numpy as np
 
 from ionet.core.motion import MotionDetector
 from ionet.core.recording import GRAVITY
-from ionet.core.rest import StillNoise, noise_only, rest_samples, still_noise
+from ionet.core.stillness import StillNoise, noise_only, rest_samples, still_noise
 from ionet.core.synthetic import synthesize
 
 BIAS = np.array([0.01, -0.02, 0.005])  # on top of the synthetic sensor's own
