@@ -12,7 +12,7 @@ from ionet.core.ionet_method import ionet
 from ionet.core.labels import positions_at
 from ionet.core.readers import find_recordings
 from ionet.core.resample import resample_recording_segments
-from ionet.core.stops import device_still, insert_rests, rest_effect, still_drift, walk_times
+from ionet.core.stops import device_stills, insert_rests, rest_effect, still_drift, walk_times
 from ionet.core.synthetic import synthesize
 
 
@@ -55,6 +55,6 @@ def test_a_real_walk_with_three_rests_holds_them(data_root: Path) -> None:
     own still moments) adds at most 0.1 m, and the walk's ATE grows by at most 5 %."""
     recs = find_recordings(data_root / "oxiod" / "multi users" / "user2")
     walk = next(s for r in recs if r.name.endswith("/4") for s in resample_recording_segments(r))
-    effect = rest_effect(lambda r: ionet(r, "true"), walk, device_still(walk, None))
+    effect = rest_effect(lambda r: ionet(r, "true"), walk, device_stills([walk])[0])
     assert max(effect.added_m) <= 0.1
     assert effect.growth_pct <= 5.0

@@ -46,6 +46,11 @@ class MotionParams:
     acc_hush: float = 0.05  # m/s^2: under it (and gyro_hush) still at once
     gyro_hush: float = 0.03  # rad/s
 
+    def quiet(self, recent: np.ndarray) -> bool:
+        """The quiet test: grid samples [n, 6] with little shaking, no tremor and no turn."""
+        acc, gyro, rate = quietness(recent)
+        return acc < self.acc_quiet and gyro < self.gyro_quiet and rate < self.max_rate
+
 
 def quietness(recent: np.ndarray) -> tuple[float, float, float]:
     """(acc spread m/s^2, gyro spread rad/s, |mean rate| rad/s) of grid samples [n, 6]."""
@@ -84,9 +89,7 @@ class MotionDetector:
         elif h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate:
             self.still = True
         else:
-            acc, gyro, rate = quietness(recent)
-            quiet = acc < p.acc_quiet and gyro < p.gyro_quiet and rate < p.max_rate
-            self.quiet = self.quiet + 1 if quiet else 0
+            self.quiet = self.quiet + 1 if p.quiet(recent) else 0
             self.still = self.quiet >= p.enter
         self.run = self.run + 1 if self.still else 0
         self.still_strides += self.still

@@ -17,19 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ionet.core.motion import MotionParams, quietness
+from ionet.core.motion import MotionParams
 from ionet.core.recording import GRAVITY
 from ionet.core.synthetic import ACC_NOISE, GYRO_NOISE
 from ionet.core.windows import RATE_HZ
 
 _QUIET = MotionParams()
 BLOCK = _QUIET.span  # grid samples a still block lasts: the motion detector's own test
-
-
-def _still(block: np.ndarray) -> bool:
-    """The motion detector's quiet test (core.motion)."""
-    acc, gyro, rate = quietness(block)
-    return acc < _QUIET.acc_quiet and gyro < _QUIET.gyro_quiet and rate < _QUIET.max_rate
+# Grid samples next to a rest whose mean specific force is the attitude the rest takes.
+ATTITUDE_SPAN = 50
 
 
 @dataclass(frozen=True)
@@ -58,7 +54,7 @@ def still_noise(imu: np.ndarray) -> StillNoise | None:
     """The recording's still moments (grid samples [N, 6]); None where it has none."""
     imu = np.asarray(imu, dtype=np.float64)
     blocks = [imu[i : i + BLOCK] for i in range(0, len(imu) - BLOCK + 1, BLOCK)]
-    still = [b for b in blocks if np.isfinite(b).all() and _still(b)]
+    still = [b for b in blocks if np.isfinite(b).all() and _QUIET.quiet(b)]
     if not still:
         return None
     means = np.array([b.mean(axis=0) for b in still])

@@ -24,12 +24,11 @@ from ionet.core.integrate import Trajectory
 from ionet.core.labels import positions_at
 from ionet.core.metrics import ate, compare
 from ionet.core.recording import GroundTruth, Recording
-from ionet.core.stillness import StillNoise, noise_only, rest_samples, still_noise
+from ionet.core.stillness import ATTITUDE_SPAN, StillNoise, noise_only, rest_samples, still_noise
 
 STILL_M = 0.05  # ground truth moving less than this in a second is standing still
 REST_S = 20.0
 REST_COUNT = 3
-_ATTITUDE_SPAN = 50  # grid samples before a cut whose mean specific force is its attitude
 
 Method = Callable[[Recording], Trajectory]
 
@@ -76,7 +75,7 @@ def insert_rests(
     parts_x, parts_t, gt_t, gt_xy, gt_ok = [], [], [], [], []
     spans, shift, lo, g_lo = [], 0.0, 0, 0
     for i in cuts:
-        up = imu[max(i - _ATTITUDE_SPAN, 0) : max(i, 1), :3].mean(axis=0)
+        up = imu[max(i - ATTITUDE_SPAN, 0) : max(i, 1), :3].mean(axis=0)
         parts_x += [imu[lo:i], rest_samples(still, n, up, rng)]
         start = t[i - 1] + shift
         parts_t += [t[lo:i] + shift, start + dt * np.arange(1, n + 1)]
@@ -139,17 +138,17 @@ def rest_effect(
     return RestEffect(tuple(added), ate(compare(base, rec.gt)), with_rests)
 
 
-def pools(recordings: list[Recording]) -> dict[str, StillNoise | None]:
-    """Each dataset's still moments, pooled over its recordings (one phone per dataset)."""
+def device_stills(
+    recordings: list[Recording], others: list[Recording] | None = None
+) -> list[StillNoise | None]:
+    """The still moments for each recording's rests: its own where it has any, else its
+    dataset's (one phone per dataset), pooled over `recordings` and `others`; each recording
+    is searched once."""
+    own = [still_noise(r.imu) for r in recordings]
     found: dict[str, list[StillNoise]] = {}
-    for rec in recordings:
-        found.setdefault(rec.source, [])
-        if (still := still_noise(rec.imu)) is not None:
-            found[rec.source].append(still)
-    return {src: StillNoise.pooled(parts) for src, parts in found.items()}
-
-
-def device_still(rec: Recording, pool: StillNoise | None) -> StillNoise | None:
-    """The still moments for `rec`'s rests: its own where it has any, else `pool` (its
-    dataset's, say)."""
-    return still_noise(rec.imu) or pool
+    more = [(r, still_noise(r.imu)) for r in others or []]
+    for rec, still in [*zip(recordings, own, strict=True), *more]:
+        if still is not None:
+            found.setdefault(rec.source, []).append(still)
+    pool = {src: StillNoise.pooled(parts) for src, parts in found.items()}
+    return [still or pool.get(rec.source) for rec, still in zip(recordings, own, strict=True)]

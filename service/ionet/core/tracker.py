@@ -278,12 +278,13 @@ class Tracker:
 
     def complete(self, jobs: list[WindowJob], out: np.ndarray) -> list[Pose]:
         """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order."""
-        out = np.array(out, dtype=np.float64).reshape(len(jobs), 2)
+        out = np.asarray(out, dtype=np.float64).reshape(len(jobs), 2)
         for k, job in enumerate(jobs):
             if job.index != self._completed + k:
                 raise ValueError(f"job {job.index} completed out of order")
         moving = [j.moving for j in jobs]
         if not all(moving):
+            out = out.copy()  # the caller's array stays as the model gave it
             out[np.logical_not(moving)] = 0.0  # at rest: the pose holds, position and heading
         drift = self.registry.drift_attachments
         active = [j.moving and j.attachment in drift for j in jobs]

@@ -15,7 +15,7 @@ from ionet.core.metrics import Comparison, compare, score
 from ionet.core.recording import Recording
 from ionet.core.resample import resample_recording_segments
 from ionet.core.stillness import StillNoise
-from ionet.core.stops import device_still, pools, rest_effect, still_drift
+from ionet.core.stops import device_stills, rest_effect, still_drift
 
 UNKNOWN = "unknown"  # attachment of a recording that does not say
 
@@ -105,12 +105,11 @@ def run_all(
     `options` maps a method name to keyword arguments it is called with (e.g. IONet's precision).
     """
     options = options or {}
-    pool = pools(recordings)
-    jobs = [(m, rec) for rec in recordings for m in methods]
+    stills = device_stills(recordings)
+    jobs = [(m, rec, still) for rec, still in zip(recordings, stills, strict=True) for m in methods]
     bar = tqdm(jobs, desc="evaluate", unit="run", file=sys.stderr, disable=not progress)
     runs = []
-    for m, rec in bar:
+    for m, rec, still in bar:
         bar.set_postfix_str(f"{m} {rec.name}", refresh=False)
-        still = device_still(rec, pool[rec.source])
         runs.append(run_one(m, rec, still, **options.get(m, {})))
     return runs

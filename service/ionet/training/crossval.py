@@ -32,7 +32,7 @@ from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import MANIFEST, ModelRegistry
 from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
-from ionet.core.stops import Method, device_still, pools, rest_effect, still_drift
+from ionet.core.stops import Method, device_stills, rest_effect, still_drift
 from ionet.core.tracker import track
 from ionet.training.crossval_report import ADDONS
 from ionet.training.train import CHECKPOINT, TrainConfig, fit
@@ -93,36 +93,26 @@ def ionet_track(registry: ModelRegistry, rec: Recording) -> Trajectory:
     return trajectory_of(track(registry, rec.t, rec.imu, attachment=mode).poses)
 
 
-def _set(registry: ModelRegistry, drift: bool, bias: bool, motion: bool = True) -> None:
-    registry.drift_attachments = EVERY if drift else frozenset()
-    registry.bias_attachments = EVERY if bias else frozenset()
-    registry.motion_params = MotionParams() if motion else None
-
-
 def score_fold(
     registry: ModelRegistry, test: list[Recording], train: list[Recording], fold: int
 ) -> list[dict[str, Any]]:
     """One row per (held-out segment, method): its scores, its still-drift over the truth's
     still moments and, for IONet and PDR, what three inserted 20 s rests do (core.stops)."""
     k = fit_weinberg(train).k
-    pool = pools(test + train)
+    # The methods whose rests are scored too; each runs once here and once on the rests.
+    methods: dict[str, Method] = {"pdr": partial(pdr, k=k)}
+    for variant, (drift, bias) in ADDONS.items():
+        methods[f"ionet_{variant}"] = partial(_variant_track, registry, drift, bias, True)
+    methods["ionet_nomotion"] = partial(_variant_track, registry, False, False, False)
     rows = []
-    for rec in test:
+    for rec, still_of in zip(test, device_stills(test, train), strict=True):
         assert rec.gt is not None
-        still_of = device_still(rec, pool[rec.source])
-        tracks = {"still": still(rec), "pdr": pdr(rec, k=k)}
-        methods: dict[str, Method] = {"pdr": lambda r: pdr(r, k=k)}
-        for variant, (drift, bias) in ADDONS.items():
-            _set(registry, drift, bias)
-            model = ionet_track(registry, rec)
-            tracks[f"ionet_{variant}"] = model
+        tracks = {"still": still(rec)} | {name: run(rec) for name, run in methods.items()}
+        for variant in ADDONS:
+            model = tracks[f"ionet_{variant}"]
             tracks[f"gt_length_{variant}"] = oracle(model, rec, "direction")
-            if variant == "plain":  # the model's length along the true direction
-                tracks["gt_direction"] = oracle(model, rec, "length")
-            methods[f"ionet_{variant}"] = partial(_variant_track, registry, drift, bias, True)
-        _set(registry, False, False, motion=False)
-        tracks["ionet_nomotion"] = ionet_track(registry, rec)
-        methods["ionet_nomotion"] = partial(_variant_track, registry, False, False, False)
+        # The model's length along the true direction.
+        tracks["gt_direction"] = oracle(tracks["ionet_plain"], rec, "length")
         for method, traj in tracks.items():
             s = score(compare(traj, rec.gt))
             moved, minutes = still_drift(traj, rec.gt)
@@ -147,7 +137,10 @@ def score_fold(
 def _variant_track(
     registry: ModelRegistry, drift: bool, bias: bool, motion: bool, rec: Recording
 ) -> Trajectory:
-    _set(registry, drift, bias, motion)
+    """`rec` through the serving path with the given add-ons and motion stage."""
+    registry.drift_attachments = EVERY if drift else frozenset()
+    registry.bias_attachments = EVERY if bias else frozenset()
+    registry.motion_params = MotionParams() if motion else None
     return ionet_track(registry, rec)
 
 

@@ -20,7 +20,13 @@ from ionet.core.readers import find_recordings
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.resample import resample, resample_recording_segments
 from ionet.core.split import select
-from ionet.core.stillness import StillNoise, noise_only, rest_samples, still_noise
+from ionet.core.stillness import (
+    ATTITUDE_SPAN,
+    StillNoise,
+    noise_only,
+    rest_samples,
+    still_noise,
+)
 from ionet.core.windows import STRIDE, WINDOW, stride_ends, windows_at
 
 SOURCES: tuple[str, ...] = ("oxiod", "advio", "ridi")
@@ -35,8 +41,6 @@ SMOOTH_SPAN = 100
 # length must not lag behind the steps). Walks in these datasets rarely stop (ADVIO never), so
 # without them the network has hardly seen a phone lying still, nor a walker stop or set off.
 REST_SHARE = 0.2
-# The attitude a rest starts at: the mean specific force of the last half second before it.
-_ATTITUDE_SPAN = 50
 
 
 @dataclass
@@ -304,7 +308,7 @@ class Sampler:
             kind = rng.random()
             if kind >= 0.75:  # setting off: rest, then the walk's last samples
                 n = int(rng.integers(STRIDE, size - STRIDE))
-                up = w[i, n : n + _ATTITUDE_SPAN, :3].mean(axis=0)
+                up = w[i, n : n + ATTITUDE_SPAN, :3].mean(axis=0)
                 w[i, :n] = rest_samples(still, n, up, rng)
                 continue
             if kind < 0.3:
@@ -314,7 +318,7 @@ class Sampler:
             else:
                 n = int(rng.integers(5 * STRIDE, size))
             before = w[i, : size - n] if n < size else w[i]
-            up = before[-_ATTITUDE_SPAN:, :3].mean(axis=0)
+            up = before[-ATTITUDE_SPAN:, :3].mean(axis=0)
             w[i, size - n :] = rest_samples(still, n, up, rng)
             y[i] *= max(STRIDE - n, 0) / STRIDE  # the stride's share walked before the stop
         return w, y
