@@ -51,7 +51,7 @@ class AttachmentDetector:
 
     def hold(self) -> str:
         """Attachment for a window the classifier did not score: as the last one's."""
-        return self._switch_to(self.override or self.current or self.classes[0])
+        return self._switch_to(self.resting())
 
     def resting(self) -> str:
         """Attachment of a window at rest: the one before the stop, unchanged (a phone put
