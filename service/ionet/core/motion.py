@@ -11,13 +11,14 @@ moving variance and angular-rate energy against thresholds; this one does the sa
   well under it).
 
 A phone becomes still after `enter` consecutive quiet strides (all three under their quiet
-thresholds), or at once when its last `hush_span` samples are hushed (half the tolerance over
-half the span: a stop is seen a stride or two after it, not four), and moving again at the
-first loud stride (acceleration or rotation over the higher loud thresholds in those last
-samples, or turning): a hand's tremor or a pause at a door neither flickers the state nor
-ends a rest, and the first step ends it within a stride. The thresholds sit under every
-walking stride of the train and val recordings of OxIOD, ADVIO and RIDI (0 of 43,000 strides
-moving faster than 0.3 m/s by the ground truth were held still; docs/motion.md).
+thresholds; one alone holds a few walking strides: docs/motion.md), or at once when its last
+`hush_span` samples are hushed (half the tolerance over half the span), and moving again at
+the first loud stride (acceleration or rotation over the higher loud thresholds in those
+last samples, or turning). The gap between quiet and loud is the hysteresis: a hand's tremor
+or a pause at a door neither flickers the state nor ends a rest, and the first step ends it
+within a stride. The thresholds sit under every walking stride of the train and val
+recordings of OxIOD, ADVIO and RIDI (0 of 41,000 strides moving faster than 0.3 m/s by the
+ground truth were held still; docs/motion.md).
 
 While still the tracker holds the position and the heading (no length, no turn), keeps the
 attachment from before the stop, and takes the gyro's bias from those strides (core.bias).
