@@ -35,12 +35,14 @@ METRICS = {
     "ionet_capacity_sessions": "gauge",
     "ionet_stream_throttled_seconds_total": "counter",
     "ionet_windows_abandoned_total": "counter",
+    "ionet_checkpoints_total": "counter",
+    "ionet_state_store_up": "gauge",
 }
 
 
 def test_health_and_readiness(server: Server) -> None:
     assert server.get("/healthz").json() == {"status": "ok"}
-    assert server.get("/readyz").json() == {"status": "ready"}
+    assert server.get("/readyz").json() == {"status": "ready", "state_store": "up"}
 
 
 def test_models_is_the_shipped_manifest(server: Server) -> None:

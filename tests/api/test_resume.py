@@ -208,8 +208,9 @@ def test_streams_go_on_while_redis_is_down(tmp_path: Path) -> None:
             return client.ready
 
         ready = asyncio.run(again())
-        failed_saves = srv.metric("ionet_errors_total", code="internal")
+        failed_saves = srv.metric("ionet_checkpoints_total", result="failed")
+        up = srv.metric("ionet_state_store_up")
     assert len(got.poses) == 30 and not got.errors and got.end["type"] == "end"
-    assert ready["resumed"] is False
-    assert failed_saves >= 30 // 5
+    assert ready["resumed"] is False and ready["state_store"] == "down"
+    assert failed_saves >= 1 and up == 0
     assert "Traceback" not in srv.log.read_text()

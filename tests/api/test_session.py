@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from conftest import walk
 from ionet.api.batching import Batcher
 from ionet.api.metrics import Metrics
+from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.outbox import Close
 from ionet.api.sessions.session import Session
 from ionet.api.state import MemoryStore
@@ -36,10 +37,19 @@ def parts() -> Iterator[tuple[ModelRegistry, Batcher, Metrics]]:
     batcher.stop()
 
 
-def session(parts: tuple[ModelRegistry, Batcher, Metrics], store: MemoryStore) -> Session:
+class Store(MemoryStore):
+    """A memory store behind the service's CheckpointWriter, running (make it in the loop)."""
+
+    def __init__(self, metrics: Metrics) -> None:
+        super().__init__(60)
+        self.writer = CheckpointWriter(self, 1.0, metrics)
+        self.task = asyncio.create_task(self.writer.run())
+
+
+def session(parts: tuple[ModelRegistry, Batcher, Metrics], store: Store) -> Session:
     registry, batcher, metrics = parts
     s = Session("dev", registry, batcher, metrics, send_queue=10_000, max_inflight=16,
-                store=store, checkpoint_every=10)  # fmt: skip
+                checkpoints=store.writer, checkpoint_every=10)  # fmt: skip
     return s
 
 
@@ -49,19 +59,19 @@ async def feed(s: Session, rows: np.ndarray, seq0: int = 0, frame: int = FRAME) 
         await s.push(Imu(seq0 + k, part[:, 0], part[:, 1:]))
 
 
-async def claimed(parts: tuple[ModelRegistry, Batcher, Metrics], store: MemoryStore) -> Session:
+async def claimed(parts: tuple[ModelRegistry, Batcher, Metrics], store: Store) -> Session:
     s = session(parts, store)
-    await store.claim("dev", s.id)
+    store.writer.claim("dev", s.id)
     return s
 
 
 def test_checkpoint_is_small_json(parts: tuple[ModelRegistry, Batcher, Metrics]) -> None:
     async def go() -> dict:
-        store = MemoryStore(60)
+        store = Store(parts[2])
         s = await claimed(parts, store)
         s.start(None, {"models": []})
         await feed(s, ROWS[:500])
-        await s.checkpoint()
+        await s.checkpoint(wait=True)
         s.cancel()
         state = await store.load("dev")
         assert state is not None
@@ -78,11 +88,11 @@ def test_checkpoint_keeps_moving_and_reads_older_states(
     parts: tuple[ModelRegistry, Batcher, Metrics],
 ) -> None:
     async def go() -> tuple[dict, list[bool]]:
-        store = MemoryStore(60)
+        store = Store(parts[2])
         s = await claimed(parts, store)
         s.start(None, {"models": []})
         await feed(s, ROWS[:100])
-        await s.checkpoint()
+        await s.checkpoint(wait=True)
         s.cancel()
         state = await store.load("dev")
         assert state is not None
@@ -106,7 +116,7 @@ async def interrupted(
 ) -> tuple[list[dict], list[dict], dict]:
     """Poses of ROWS streamed whole, and streamed to `cut`, checkpointed, resumed by a new
     session (which gets the samples after `resume_t`); and the checkpoint."""
-    store = MemoryStore(60)
+    store = Store(parts[2])
     whole = await claimed(parts, store)
     whole.start(None, {"models": []})
     await feed(whole, ROWS, frame=frame)
@@ -117,7 +127,7 @@ async def interrupted(
     first = await claimed(parts, store)
     first.start(None, {"models": []})
     await feed(first, ROWS[:cut], frame=frame)
-    await first.checkpoint()  # then the connection drops
+    await first.checkpoint(wait=True)  # then the connection drops
     first.cancel()
     state = await store.load("dev")
     assert state is not None
@@ -153,14 +163,14 @@ def test_a_replaced_session_cannot_overwrite_the_new_state(
     parts: tuple[ModelRegistry, Batcher, Metrics],
 ) -> None:
     async def go() -> tuple[bool, Close, bool]:
-        store = MemoryStore(60)
+        store = Store(parts[2])
         old = await claimed(parts, store)
         old.start(None, {"models": []})
         await feed(old, ROWS[:300])
         before = await store.load("dev")
         new = await claimed(parts, store)  # e.g. the device reconnected through another replica
         await feed(old, ROWS[300:400], seq0=100)
-        await old.checkpoint()
+        await old.checkpoint(wait=True)
         after = await store.load("dev")
         new.cancel()
         old.cancel()

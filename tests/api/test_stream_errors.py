@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from urllib.parse import urlencode
 
 import numpy as np
 import pytest
-from websockets.asyncio.client import ClientConnection
-from websockets.asyncio.client import connect as ws_connect
+from websockets.client import ClientProtocol
 from websockets.exceptions import ConnectionClosed
+from websockets.frames import Frame, Opcode
+from websockets.protocol import State
+from websockets.uri import parse_uri
 
 from conftest import SERVER_ENV, Server, closing, serve, tiny_receive_buffer, walk
 from ionet.api.sessions.outbox import CONTROL_LIMIT
@@ -155,16 +158,75 @@ def test_a_newer_connection_replaces_an_older_one(server: Server) -> None:
     assert pose["type"] == "pose"
 
 
-def deaf(server: Server, device_id: str) -> ws_connect:
-    """A stream whose client reads (almost) nothing: a few KiB buffered, one message queued."""
-    url = f"{server.ws}/v1/stream?device_id={device_id}"
-    return ws_connect(url, sock=tiny_receive_buffer(server), max_queue=1)
+class Deaf:
+    """A stream client that reads nothing until told to: frames written straight to a socket
+    with a few KiB of receive buffer (the websockets client, and asyncio's streams, read
+    into buffers of their own in the background)."""
+
+    def __init__(self, server: Server, device_id: str) -> None:
+        self.server = server
+        self.url = f"{server.ws}/v1/stream?device_id={device_id}"
+        self.proto = ClientProtocol(parse_uri(self.url), max_size=None)
+        self.close_code: int | None = None
+
+    async def __aenter__(self) -> Deaf:
+        self.sock = tiny_receive_buffer(self.server)
+        self.sock.setblocking(False)
+        self.loop = asyncio.get_running_loop()
+        self.proto.send_request(self.proto.connect())
+        await self._flush()
+        while self.proto.handshake_exc is None and self.proto.state is not State.OPEN:
+            await self._read()
+        assert self.proto.state is State.OPEN, self.proto.handshake_exc
+        self._frames = [e for e in self.proto.events_received() if isinstance(e, Frame)]
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.sock.close()
+
+    async def _flush(self) -> None:
+        await self.loop.sock_sendall(self.sock, b"".join(self.proto.data_to_send()))
+
+    async def _read(self) -> bool:
+        """Read once; False at the end of the stream."""
+        data = await self.loop.sock_recv(self.sock, 65536)
+        if data:
+            self.proto.receive_data(data)
+        return bool(data)
+
+    async def send(self, text: str) -> None:
+        self.proto.send_text(text.encode())
+        await self._flush()
+
+    async def recv(self) -> str:
+        while True:
+            while self._frames:
+                frame = self._frames.pop(0)
+                if frame.opcode is Opcode.TEXT:
+                    return frame.data.decode()
+            if self.proto.close_rcvd is not None or not await self._read():
+                self.close_code = self.proto.close_rcvd.code if self.proto.close_rcvd else None
+                raise ConnectionClosed(self.proto.close_rcvd, None)
+            self._frames += [e for e in self.proto.events_received() if isinstance(e, Frame)]
 
 
-async def flood(ws: ClientConnection) -> tuple[list[dict], int | None]:
-    """Send more bad frames than the server queues errors for, then read until the close."""
+def deaf(server: Server, device_id: str) -> Deaf:
+    return Deaf(server, device_id)
+
+
+async def flood(ws: Deaf) -> tuple[list[dict], int | None]:
+    """Send more bad frames than the server queues errors for; read nothing until the server
+    gave up on the client (small frames all fit the kernel's buffers, so the sending is over
+    at once), then read until the close."""
+    before = ws.server.metric("ionet_errors_total", code="overloaded")
     for _ in range(CONTROL_LIMIT + 2000):  # each answered by a bad_json error
         await ws.send("{")
+    deadline = time.monotonic() + 60
+    while (
+        await asyncio.to_thread(ws.server.metric, "ionet_errors_total", code="overloaded") == before
+    ):
+        assert time.monotonic() < deadline, "the server did not give up on a deaf client"
+        await asyncio.sleep(0.05)
     got = []
     with pytest.raises(ConnectionClosed):
         while True:

@@ -44,6 +44,7 @@ SERIES = {
     "ionet_windows_total", "ionet_poses_total", "ionet_poses_dropped_total",
     "ionet_errors_total", "ionet_attachment_switches_total", "ionet_capacity_sessions",
     "ionet_stream_throttled_seconds_total", "ionet_windows_abandoned_total",
+    "ionet_checkpoints_total", "ionet_state_store_up",
 }  # fmt: skip
 METRIC_NAMES = HISTOGRAMS | SERIES
 
@@ -309,7 +310,7 @@ def dashboard() -> dict:
 PROMQL_WORDS = {
     "sum", "by", "rate", "histogram_quantile", "or", "vector", "le", "model", "code",
     "reason", "job", "up", "and", "on", "without", "max", "min", "avg", "increase",
-    "label_values", "bool",
+    "label_values", "bool", "result",
 }  # fmt: skip
 
 

@@ -42,10 +42,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         loading = asyncio.create_task(asyncio.to_thread(service.load))
         workers = asyncio.create_task(asyncio.to_thread(service.rest.start))
         claims = asyncio.create_task(service.store.watch_claims(service.on_claim))
+        writer = asyncio.create_task(service.checkpoints.run())
         try:
             yield
         finally:
             claims.cancel()
+            # The sessions' last checkpoints (drained or closed) are written before it stops.
+            await service.checkpoints.flush(service.settings.state_timeout_s)
+            writer.cancel()
             await loading
             await workers
             await asyncio.to_thread(service.rest.stop)

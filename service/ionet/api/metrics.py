@@ -89,6 +89,18 @@ class Metrics:
             "ionet_poses_dropped_total", "Poses dropped from a full send queue", registry=r
         )
         self.errors = Counter("ionet_errors_total", "Errors reported", ["code"], registry=r)
+        self.checkpoints = Counter(
+            "ionet_checkpoints_total",
+            "State-store writes: checkpoints saved, refused (another owner) or failed",
+            ["result"],
+            registry=r,
+        )
+        self.state_store_up = Gauge(
+            "ionet_state_store_up", "Whether the last state-store write landed", registry=r
+        )
+        self.state_store_up.set(1)
+        for result in ("saved", "refused", "failed"):
+            self.checkpoints.labels(result=result)
         self.attachment_switches = Counter(
             "ionet_attachment_switches_total",
             "Attachment changes within a session or request",

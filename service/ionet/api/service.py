@@ -15,6 +15,7 @@ from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.metrics import Metrics
 from ionet.api.rest.pool import RestPool
+from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.pose_log import DevicePoses
 from ionet.api.sessions.session import Session
@@ -46,6 +47,7 @@ class Service:
         # Attachment -> model name, as announced in `ready` and REST responses.
         self.models: list[dict[str, str]] = []
         self.store: StateStore = open_store(settings.state_url, settings.state_ttl_s)
+        self.checkpoints = CheckpointWriter(self.store, settings.state_timeout_s, self.metrics)
         self.draining = False  # SIGTERM: no new sessions
         self.capacity = settings.capacity  # streams admitted at once
         self.metrics.capacity.set(self.capacity)
@@ -78,8 +80,10 @@ class Service:
 
     @property
     def ready_info(self) -> dict[str, object]:
-        """What every `ready` message says about the server: models and capacity."""
-        return {"models": self.models, "capacity": self.capacity}
+        """What every `ready` message says about the server: models, capacity and whether
+        checkpoints are being saved (`state_store`: "up" or "down")."""
+        store = "up" if self.checkpoints.up else "down"
+        return {"models": self.models, "capacity": self.capacity, "state_store": store}
 
     def stop(self) -> None:
         self.ready = False
@@ -134,7 +138,7 @@ class Service:
         bucket = WindowBucket(s.stream_rate * RATE_HZ / STRIDE, s.stream_burst_windows)
         session = Session(
             device_id, self.registry, self.batcher, self.metrics, s.send_queue,
-            s.max_inflight_windows, self.store, s.checkpoint_strides, client, bucket,
+            s.max_inflight_windows, self.checkpoints, s.checkpoint_strides, client, bucket,
         )  # fmt: skip
         previous = self.sessions.get(device_id)
         self.sessions[device_id] = session
@@ -142,12 +146,9 @@ class Service:
         self.metrics.sessions.inc()
         if previous is not None:
             previous.replaced()
-            await previous.checkpoint()
+            await previous.checkpoint(wait=True)
             previous.retired = True
-        try:
-            await self.store.claim(device_id, session.id)
-        except Exception as err:  # without the store the stream still runs, unresumable
-            log.warning("device %s: state store unavailable: %s", device_id, err)
+        self.checkpoints.claim(device_id, session.id)  # written after that checkpoint
         return session
 
     def on_claim(self, device_id: str, session_id: str) -> None:
@@ -158,10 +159,19 @@ class Service:
             session.replaced()
 
     async def load_state(self, device_id: str) -> dict[str, Any] | None:
-        try:
+        """The device's checkpoint, once the writes queued for it have landed; None where
+        there is none or the store does not answer within IONET_STATE_TIMEOUT_S."""
+
+        async def load() -> dict[str, Any] | None:
+            if (pending := self.checkpoints.pending(device_id)) is not None:
+                with contextlib.suppress(asyncio.CancelledError):
+                    await asyncio.shield(pending)
             return await self.store.load(device_id)
+
+        try:
+            return await asyncio.wait_for(load(), self.settings.state_timeout_s)
         except Exception as err:
-            log.warning("device %s: checkpoint not loaded: %s", device_id, err)
+            log.warning("device %s: checkpoint not loaded: %r", device_id, err)
             return None
 
     async def close_session(self, session: Session) -> None:

@@ -81,6 +81,9 @@ class Settings(BaseSettings):
     checkpoint_strides: int = Field(default=30, ge=1)
     # How long a checkpoint outlives its session [s].
     state_ttl_s: int = Field(default=3600, ge=1)
+    # Longest wait for one state-store call [s]; a store slower than that is reported down
+    # and its checkpoints wait (api/sessions/checkpoints.py): streams never wait for it.
+    state_timeout_s: float = Field(default=1.0, gt=0.0)
     # SIGTERM: how long open sessions get to finish their windows and checkpoint [s].
     drain_timeout_s: float = Field(default=20.0, gt=0.0)
 

@@ -3,8 +3,11 @@
 A checkpoint is the JSON of `Session.checkpoint_state()`. Each save names the session that
 wrote it; a session that was replaced (here or on another replica) is no longer the device's
 owner and its saves are refused, so a stale connection never overwrites a newer one's state.
-With Redis, each claim is also published, so that the replica holding the older connection
-closes it (`replaced`) at once rather than at its next checkpoint.
+Ownership is a lease: a save finding no owner at all (Redis restarted empty, or the claim
+expired) takes it back, so only a real newer owner refuses one. With Redis, each claim is
+also published, so that the replica holding the older connection closes it (`replaced`) at
+once rather than at its next checkpoint. Only `sessions.checkpoints.CheckpointWriter` claims
+and saves, off the streams' path.
 """
 
 from __future__ import annotations
@@ -23,13 +26,17 @@ CLAIMS = f"{PREFIX}claims"  # pub/sub channel: {"device": …, "session": …} p
 log = logging.getLogger(__name__)
 OnClaim = Callable[[str, str], None]
 
-# KEYS: state key, owner key; ARGV: session id, state JSON, ttl. Saves only for the owner.
+# KEYS: state key, owner key; ARGV: session id, state JSON, ttl. Saves for the owner, or for
+# anyone where there is no owner (the lease is taken back).
 _SAVE_IF_OWNER = """
-if redis.call('GET', KEYS[2]) ~= ARGV[1] then return 0 end
+local owner = redis.call('GET', KEYS[2])
+if owner and owner ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[2], ARGV[1], 'EX', ARGV[3])
 redis.call('SET', KEYS[1], ARGV[2], 'EX', ARGV[3])
-redis.call('EXPIRE', KEYS[2], ARGV[3])
 return 1
 """
+# Devices whose owner and checkpoint one process keeps in memory; the oldest go first.
+MEMORY_DEVICES = 10_000
 
 
 class StateStore(Protocol):
@@ -37,7 +44,7 @@ class StateStore(Protocol):
         """Make `session` the device's owner: from now on only it may save."""
 
     async def save(self, device_id: str, session: str, state: dict[str, Any]) -> bool:
-        """Store `state` if `session` still owns the device; whether it did."""
+        """Store `state` if `session` owns the device, or nobody does; whether it did."""
 
     async def load(self, device_id: str) -> dict[str, Any] | None: ...
 
@@ -48,26 +55,34 @@ class StateStore(Protocol):
 
 
 class MemoryStore:
-    """One process's checkpoints: they survive a reconnect, not the process."""
+    """One process's checkpoints: they survive a reconnect, not the process. At most
+    `devices` of each (owners, checkpoints), the least recently written going first."""
 
-    def __init__(self, ttl_s: float) -> None:
+    def __init__(self, ttl_s: float, devices: int = MEMORY_DEVICES) -> None:
         self.ttl_s = ttl_s
+        self.devices = devices
         self._owner: dict[str, str] = {}
         self._state: dict[str, tuple[float, str]] = {}
 
     async def claim(self, device_id: str, session: str) -> None:
+        self._owner.pop(device_id, None)
         self._owner[device_id] = session
+        if len(self._owner) > self.devices:
+            del self._owner[next(iter(self._owner))]
 
     async def save(self, device_id: str, session: str, state: dict[str, Any]) -> bool:
-        if self._owner.get(device_id) != session:
+        if self._owner.get(device_id, session) != session:
             return False
+        await self.claim(device_id, session)  # taken back where it had gone
         now = time.monotonic()
         # Oldest expiry first (one ttl for all, and a save moves its device to the end), so
         # expiring is a look at the front, not a pass over every device at every save.
         self._state.pop(device_id, None)
         self._state[device_id] = (now + self.ttl_s, json.dumps(state))
-        while self._state and (first := next(iter(self._state.items())))[1][0] <= now:
-            del self._state[first[0]]
+        while self._state and (
+            len(self._state) > self.devices or next(iter(self._state.values()))[0] <= now
+        ):
+            del self._state[next(iter(self._state))]
         return True
 
     async def load(self, device_id: str) -> dict[str, Any] | None:

@@ -61,7 +61,9 @@ async def readyz(request: Request) -> JSONResponse:
     if service.draining:
         return JSONResponse({"status": "draining"}, 503)
     if service.ready and pool.ready:
-        return JSONResponse({"status": "ready"})
+        # Ready without a state store too: streams run, unresumable until it is back.
+        store = "up" if service.checkpoints.up else "down"
+        return JSONResponse({"status": "ready", "state_store": store})
     failed = service.failure or pool.failure
     return JSONResponse({"status": "failed" if failed else "loading"}, 503)
 

@@ -1,10 +1,11 @@
 """One device's stream: its Tracker, windows in flight, in-order completion and send queue.
 
 A checkpoint (`checkpoint_state`: the Tracker's state, the poses not yet sent, the drop count
-and `resume_t`, the time of the last sample it covers) is taken whenever no window is in
-flight: every `checkpoint_every` strides (a frame then waits for the windows before it) and
-when the session closes. A client that resumes from it resends its samples after `resume_t`
-and the track carries on as if the connection had never dropped.
+and `resume_t`, the time of the last sample it covers) is taken whenever none of the
+session's windows is open: every `checkpoint_every` strides (a frame then waits for the
+windows before it) and when the session closes. The state store is written by the
+CheckpointWriter, never on this path. A client that resumes from it resends its samples
+after `resume_t` and the track carries on as if the connection had never dropped.
 """
 
 from __future__ import annotations
@@ -29,9 +30,9 @@ from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
+from ionet.api.sessions.checkpoints import CheckpointWriter, Write
 from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.outbox import Close, Outbox, pose_dict
-from ionet.api.state import StateStore
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import MIN_RATE_HZ
@@ -61,7 +62,7 @@ class Session:
         metrics: Metrics,
         send_queue: int,
         max_inflight: int,
-        store: StateStore,
+        checkpoints: CheckpointWriter,
         checkpoint_every: int,
         client: str = "",
         bucket: WindowBucket | None = None,
@@ -69,16 +70,19 @@ class Session:
         self.id = uuid.uuid4().hex
         self.device_id = device_id
         self.client = client  # the peer's address, for the per-client session cap
-        self.store = store
+        self.checkpoints = checkpoints
         self.checkpoint_every = checkpoint_every
         self.last_active = time.monotonic()  # when samples last arrived (idle timeout)
         self.retired = False  # replaced: its state is no longer the device's
         self.draining = False  # the server is stopping: frames are left for the resume
         self.done = asyncio.Event()  # set once closed and checkpointed
+        self.gone = asyncio.Event()  # the client disconnected: stop work for it at once
         # Strides completed since the last checkpoint, started at a phase of the device's own
         # so that streams opened together do not all checkpoint in the same event-loop turn.
         self._since_checkpoint = zlib.crc32(device_id.encode()) % checkpoint_every
         self.saved_t: float | None = None  # resume_t of the last checkpoint saved
+        self._final = False  # drained: the checkpoint the client was told of is the last
+        self._abandoned = False  # windows dropped at a departure: no checkpoint after them
         self._broken = False  # inference failed: the state is not to be trusted
         self.registry = registry
         self.batcher = batcher
@@ -89,9 +93,14 @@ class Session:
         self.tracker: Tracker | None = None
         self.next_seq: int | None = None
         self._pending: asyncio.Queue[_Pending] = asyncio.Queue()
-        self._inflight = 0
+        self._inflight = 0  # windows submitted and not completed (back-pressure)
         self._room = asyncio.Event()
         self._room.set()
+        # Windows cut by the tracker and not yet completed, submitted or not (a throttled
+        # push holds some): a checkpoint waits until there are none.
+        self._open = 0
+        self._settled = asyncio.Event()
+        self._settled.set()
         self._completer: asyncio.Task[None] | None = None
         # Called with each batch of poses, in order (the device's pose log and watchers).
         self.listeners: list[Callable[[list[Pose]], None]] = []
@@ -177,7 +186,8 @@ class Session:
         assert self.tracker is not None
         if self._since_checkpoint >= self.checkpoint_every:
             await self.checkpoint()
-        self.last_active = time.monotonic()
+        if len(imu.t):  # idle means no samples, not no frames
+            self.last_active = time.monotonic()
         self._check_seq(imu.seq)
         self.metrics.samples.inc(len(imu.t))
         t, x = imu.t, imu.x
@@ -188,14 +198,18 @@ class Session:
             what = f"{n} sample(s) of seq {imu.seq} dropped: beyond {range_text()}"
             self.report(ApiError(Code.OUT_OF_RANGE, what))
             t, x = t[~bad], x[~bad]
-        # The tracker is chunk-invariant, so slicing changes no pose; it bounds the time the
-        # event loop spends on one frame, however large, between other devices' frames.
+        # The tracker is chunk-invariant, so slicing changes no pose; other devices' frames
+        # get the loop between slices, so a big frame holds it for one slice at a time.
         for lo in range(0, len(t), SLICE):
+            if lo:
+                await asyncio.sleep(0)
+            if self.outbox.closing or self.draining or self.gone.is_set():
+                break  # the rest is resent after `resume_t` or never wanted
             jobs = self.tracker.push(t[lo : lo + SLICE], x[lo : lo + SLICE])
             if jobs:
+                self._open += len(jobs)
+                self._settled.clear()
                 await self._submit(jobs)
-            if self.outbox.closing or self.draining:
-                break  # the rest is resent after `resume_t` or never wanted
         drops = self.tracker.take_drops()
         for code, n, what in count_drops(self.metrics, drops):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
@@ -208,14 +222,18 @@ class Session:
         wait = self.bucket.take(len(jobs))
         if wait:  # faster than its share: this socket is not read meanwhile
             self.metrics.throttled.inc(wait)
-            await asyncio.sleep(wait)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.gone.wait(), wait)  # a departure ends the wait
+        if self.gone.is_set():
+            self._abandoned = True  # nobody waits for these: never inferred, nor checkpointed
+            return
         stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
         futures = [self.batcher.submit(j.model, j.window) for j in jobs]
         self._pending.put_nowait(_Pending(jobs, futures, stamp))
         self._inflight += len(jobs)
         if self._inflight >= self.max_inflight:
             self._room.clear()
-            await self._room.wait()
+            await _first(self._room, self.gone)
 
     async def _complete(self) -> None:
         """Integrate model outputs in job order and queue the poses; the session's task."""
@@ -233,6 +251,9 @@ class Session:
                         raise FloatingPointError("a non-finite pose")  # never sent: not JSON
                 finally:
                     self._pending.task_done()
+                self._open -= len(item.jobs)
+                if not self._open:
+                    self._settled.set()
                 self._since_checkpoint += len(poses)
                 self.metrics.poses.inc(len(poses))
                 self.metrics.poses_dropped.inc(self.outbox.put_poses(poses, item.stamp))
@@ -281,35 +302,42 @@ class Session:
             "saved_at": time.time(),
         }
 
-    async def checkpoint(self) -> None:
-        """Save the state once this session's windows are done; a session another connection
-        of the device replaced (on any replica) finds out here and closes as `replaced`."""
+    async def checkpoint(self, wait: bool = False) -> None:
+        """Hand the state to the writer once this session's windows are done; with `wait`,
+        until it is written (at most the store's timeout). A session another connection of
+        the device replaced (on any replica) finds out from the refused save and closes as
+        `replaced`; a store that is down delays the checkpoint, nothing else."""
         self._since_checkpoint = 0
-        if self.tracker is None or self.retired or self._broken:
+        if self.tracker is None or self.retired or self._broken or self._final:
             return
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._pending.join(), SETTLE_TIMEOUT_S)
-        if self._inflight or not self._pending.empty() or self.retired or self._broken:
-            return  # still busy (or overtaken meanwhile): the previous checkpoint stands
-        state = self.checkpoint_state()
-        try:
-            saved = await self.store.save(self.device_id, self.id, state)
-        except Exception as err:  # the store being down must not end the stream
-            log.warning("device %s: checkpoint not saved: %s", self.device_id, err)
-            self.metrics.errors.labels(code=Code.INTERNAL).inc()
+        if self._open and not self._abandoned:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._settled.wait(), SETTLE_TIMEOUT_S)
+        if self._open or self.retired or self._broken or self._abandoned:
+            return  # still busy, overtaken or abandoned: the previous checkpoint stands
+        write = self.checkpoints.save(self.device_id, self.id, self.checkpoint_state())
+        write.done.add_done_callback(lambda done: self._written(write, done))
+        if wait:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(asyncio.shield(write.done), self.checkpoints.timeout_s)
+
+    def _written(self, write: Write, done: asyncio.Future[bool]) -> None:
+        if done.cancelled() or write.state is None:
             return
-        if saved:
-            self.saved_t = state["resume_t"]
-        else:
+        if done.result():
+            self.saved_t = write.state["resume_t"]
+        elif not self.retired:
             self.retired = True
             self.replaced()
 
     async def drain(self) -> None:
         """The server is stopping: finish the windows, checkpoint, send every pose, then close
-        (`draining`) with the `resume_t` of the last checkpoint saved (the resumed `ready` has
-        it too, and is the one to go by)."""
-        self.draining = True
-        await self.checkpoint()
+        (`draining`) with the `resume_t` of that checkpoint, the session's last, if it was
+        saved in time (else of the last one saved; the resumed `ready` has it too, and is the
+        one to go by)."""
+        self.draining = True  # no sample enters the tracker from here on
+        await self.checkpoint(wait=True)
+        self._final = True
         err = draining()
         final = {"type": "error", "code": err.code, "resume_t": self.saved_t,
                  "message": err.message}  # fmt: skip
@@ -323,8 +351,26 @@ class Session:
                 future.cancel()
             self._pending.task_done()
 
+    def depart(self) -> None:
+        """The client disconnected: no more work for it, and its queued windows are dropped
+        (the checkpoint before them stands)."""
+        self.gone.set()
+        if self._open:
+            self._abandoned = True
+            self._forget_pending()
+
     def cancel(self) -> None:
         """Stop (the connection is gone); the batcher skips results of windows in flight."""
         if self._completer is not None:
             self._completer.cancel()
         self._forget_pending()
+
+
+async def _first(*events: asyncio.Event) -> None:
+    """Wait until any of `events` is set."""
+    waits = [asyncio.ensure_future(e.wait()) for e in events]
+    try:
+        await asyncio.wait(waits, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for w in waits:
+            w.cancel()

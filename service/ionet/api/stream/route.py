@@ -104,16 +104,35 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
 
 
 async def _receive(ws: WebSocket, session: Session, service: Service) -> bool:
-    """Read frames until the client leaves (False) or the session closes (True)."""
-    while not session.outbox.closing:
-        message = await ws.receive()
-        if message["type"] == "websocket.disconnect":
-            return False
-        try:
-            await _handle(session, service, message)
-        except ApiError as err:  # only `overloaded`: the client does not read its errors
-            session.fail(err)
-    return True
+    """Handle frames until the client leaves (False) or the session closes (True).
+
+    A reader task stays one frame ahead of the handler, so a departure is seen while a frame
+    is still being handled (throttled, or waiting for room): the session stops work for it
+    at once. Holding one frame keeps TCP back-pressure on a client that sends too fast.
+    """
+    inbox: asyncio.Queue[Message | None] = asyncio.Queue(maxsize=1)
+
+    async def read() -> None:
+        with contextlib.suppress(WebSocketDisconnect):
+            while (message := await ws.receive())["type"] != "websocket.disconnect":
+                await inbox.put(message)
+        session.depart()
+        with contextlib.suppress(asyncio.QueueFull):
+            inbox.put_nowait(None)  # wakes the handler if it waits for a frame
+
+    reader = asyncio.create_task(read())
+    try:
+        while not session.outbox.closing:
+            message = await inbox.get()
+            if message is None or session.gone.is_set():
+                return False
+            try:
+                await _handle(session, service, message)
+            except ApiError as err:  # only `overloaded`: the client does not read its errors
+                session.fail(err)
+        return True
+    finally:
+        reader.cancel()
 
 
 async def _close_when_idle(session: Session, idle_s: float) -> None:
