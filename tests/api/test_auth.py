@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from urllib.parse import urlencode
 
 import httpx
+import numpy as np
 import pytest
 from websockets.asyncio.client import connect as ws_connect
 from websockets.exceptions import ConnectionClosed
@@ -20,6 +21,7 @@ from websockets.exceptions import ConnectionClosed
 from conftest import Server, closing, serve, walk
 from ionet.api.auth import Scope, issue
 from ionet_client import connect
+from ionet_client.wire import binary_frame
 from server_process import ROOT, child_env
 
 SECRET = "test-secret-of-at-least-thirty-two-characters"
@@ -232,3 +234,23 @@ def test_a_stream_without_samples_times_out(secured: Server) -> None:
     assert [m["type"] for m in got] == ["ready", "error", "error"]
     assert [m["code"] for m in got[1:]] == ["unknown_type", "idle_timeout"] and close == 1008
     assert waited >= IDLE_S  # other frames than samples do not keep a stream open
+
+
+def test_frames_of_no_samples_do_not_keep_a_stream_open(secured: Server) -> None:
+    no_sessions_open(secured)
+
+    async def go() -> tuple[list[dict], int | None]:
+        async with ws_connect(url(secured, "empty", token("empty"))) as ws:
+            await ws.send(HELLO)
+            got, seq = [json.loads(await ws.recv())], 0
+            with pytest.raises(ConnectionClosed):
+                while True:  # an empty binary frame four times per idle timeout
+                    await ws.send(binary_frame(seq, np.empty((0, 7))))
+                    seq += 1
+                    with contextlib.suppress(TimeoutError):
+                        got.append(json.loads(await asyncio.wait_for(ws.recv(), IDLE_S / 4)))
+            return got, ws.close_code
+
+    got, close = asyncio.run(go())
+    assert [m["type"] for m in got] == ["ready", "error"]
+    assert got[-1]["code"] == "idle_timeout" and close == 1008

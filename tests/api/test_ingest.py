@@ -221,8 +221,23 @@ def test_frame_parameter_overrides_the_posture_rule(
             400,
             "bad_samples",
         ),
+        (
+            "?device_id=d1",
+            b'{"payload": [{"name": "gyroscope", "time": 9223372036854775808, '
+            b'"values": {"x": 0, "y": 0, "z": 0}}]}',
+            400,
+            "bad_samples",
+        ),
     ],
-    ids=["not-json", "payload-not-list", "no-device", "bad-frame", "bad-time", "no-gyroscope"],
+    ids=[
+        "not-json",
+        "payload-not-list",
+        "no-device",
+        "bad-frame",
+        "bad-time",
+        "no-gyroscope",
+        "time-beyond-int64",
+    ],
 )
 def test_bad_pushes_get_clear_errors(
     server: Server, query: str, body: bytes, status: int, code: str

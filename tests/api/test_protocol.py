@@ -68,6 +68,8 @@ TEXT_ERRORS = [
     ('{"type": "imu", "samples": [[0, 1, 2, 3, 4, 5, 6], [1]]}', Code.BAD_FRAME, None, 2),
     ('{"type": "attachment"}', Code.BAD_FRAME, None, 0),
     ('{"type": "hello", "initial": {"x": NaN}}', Code.BAD_HELLO, None, 0),
+    ('{"type": "hello", "initial": {"x": 1e308}}', Code.BAD_HELLO, None, 0),
+    ('{"type": "hello", "initial": {"psi": -1e9}}', Code.BAD_HELLO, None, 0),
     ('{"type": "hello", "attachment": 3}', Code.BAD_HELLO, None, 0),
 ]
 

@@ -102,6 +102,8 @@ BAD = [
      "application/json"),
     ("bad_initial", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"x": "a"}}',
      "application/json"),
+    ("bad_initial", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"y": 1e308}}',
+     "application/json"),
     ("unsupported_media_type", 415, b"<xml/>", "application/xml"),
 ]  # fmt: skip
 

@@ -18,7 +18,7 @@ from websockets.frames import Frame, Opcode
 from websockets.protocol import State
 from websockets.uri import parse_uri
 
-from conftest import SERVER_ENV, Server, closing, serve, tiny_receive_buffer, walk
+from conftest import SERVER_ENV, Server, closing, serve, stream, tiny_receive_buffer, walk
 from ionet.api.sessions.outbox import CONTROL_LIMIT
 from ionet_client import StreamClosed, connect
 from ionet_client.wire import binary_frame, json_frame
@@ -288,3 +288,34 @@ def test_an_amplifying_frame_is_not_bridged_and_the_session_goes_on(server: Serv
         server.metric("ionet_errors_total", code="sparse_gap") - before
         == end["counters"]["gaps_sparse"]
     )
+
+
+def test_clients_that_send_a_big_frame_and_vanish_free_their_slots_at_once(tmp_path: Path) -> None:
+    """Each frame holds 200 strides, 10 s of work at the fair share: the departure is seen
+    while the frame is being worked through, the rest is skipped and counted."""
+    rows = walk("handheld", 20.5, seed=12)[:2001]
+    env = {
+        "IONET_STREAM_RATE": "1.5",
+        "IONET_MAX_SESSIONS": "3",
+        "IONET_MAX_FRAME_BYTES": "1048576",
+    }
+    with serve(tmp_path / "ionet.log", env=env) as srv:
+
+        async def go() -> None:
+            for k in range(3):
+                client = await connect(srv.ws, f"vanish-{k}", attachment="handheld")
+                await client.ws.send(binary_frame(0, rows))
+                client.ws.transport.abort()  # gone without a close frame
+
+        asyncio.run(go())
+        deadline = time.monotonic() + 5.0  # the frames alone would hold them 10 s
+        while srv.metric("ionet_sessions") > 0:
+            assert time.monotonic() < deadline, "departed sessions still hold their slots"
+            time.sleep(0.05)
+        got = asyncio.run(stream(srv, SAMPLES, device_id="after-them", attachment="handheld"))
+        inferred = sum(v for (name, _), v in srv.metrics().items() if name == "ionet_windows_total")
+        abandoned = sum(
+            v for (name, _), v in srv.metrics().items() if name == "ionet_windows_abandoned_total"
+        )
+    assert got.end["type"] == "end" and len(got.poses) == 40  # admitted: the slots are free
+    assert abandoned > 0 and inferred - 40 < 3 * 200  # the rest of each frame never inferred

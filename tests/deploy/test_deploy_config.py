@@ -237,8 +237,9 @@ def test_compose_services_and_ports() -> None:
     assert int(env.get("IONET_PORT", port)) == port
     health = " ".join(ionet["healthcheck"]["test"])
     assert f"127.0.0.1:{port}{HEALTH}" in health
-    # Prometheus and Grafana bind to loopback only on the host.
-    for name in ("prometheus", "grafana"):
+    # Every service binds to loopback only on the host (ionet has no IONET_AUTH_SECRET here).
+    assert "IONET_AUTH_SECRET" not in env
+    for name in ("ionet", "prometheus", "grafana"):
         for p in services[name]["ports"]:
             assert str(p).startswith("127.0.0.1:"), (name, p)
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import ipaddress
+import sys
 from pathlib import Path
 
 import onnxruntime
@@ -28,6 +30,25 @@ def port(text: str) -> int:
     if not 0 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"{value} is not a TCP port; use 1-65535 (e.g. 8000)")
     return value
+
+
+def is_loopback(host: str) -> bool:
+    """Whether binding `host` serves this machine only ("localhost" or a loopback address)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to any interface
+        return False
+
+
+def exposure_warning(settings: Settings) -> str | None:
+    """What to tell someone serving beyond this machine without authentication."""
+    if settings.auth_secret is not None or is_loopback(settings.host):
+        return None
+    return (f"warning: serving {settings.host} without IONET_AUTH_SECRET: anyone who can "
+            "reach it may stream and read every device's poses (docs/operations.md, "
+            "authentication)")  # fmt: skip
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -69,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
             f"IONET_{'_'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in err.errors()
         )
         raise CommandError(f"invalid setting: {problems} (see docs/operations.md)") from None
+    if (warning := exposure_warning(settings)) is not None:
+        print(warning, file=sys.stderr)
     # Nothing leaves the process: onnxruntime's telemetry events are off (where it has them).
     onnxruntime.disable_telemetry_events()
     # The service's own loggers (ionet.*) print like uvicorn's, at the same level.

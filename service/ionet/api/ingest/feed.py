@@ -77,7 +77,11 @@ class Feed:
 
     def put(self, message_id: object, rows: np.ndarray) -> None:
         if self._queue.full():
-            raise ApiError(Code.OVERLOADED, f"{QUEUE_PUSHES} pushes of this device still queued")
+            raise ApiError(
+                Code.OVERLOADED,
+                f"{QUEUE_PUSHES} pushes of this device still queued",
+                self.service.settings.retry_after_s,
+            )
         if message_id is not None:
             self._seen.append(str(message_id))
             self._seen_set.add(self._seen[-1])

@@ -59,6 +59,9 @@ def parse(body: bytes) -> Push:
         raise ApiError(code, f"{where}: {e['msg']}") from None
 
 
+NS_LIMIT = 1 << 63  # times are int64 nanoseconds
+
+
 @dataclass
 class Series:
     ns: np.ndarray  # int64, sorted
@@ -72,6 +75,8 @@ def _series(push: Push) -> dict[str, Series]:
         try:
             ns = int(e.time)  # type: ignore[arg-type]
             xyz = [float(e.values[k]) for k in ("x", "y", "z")]  # type: ignore[arg-type]
+            if not -NS_LIMIT < ns < NS_LIMIT:
+                raise ValueError("beyond int64 nanoseconds")
         except (KeyError, TypeError, ValueError):
             raise PushError(
                 f"payload entry {i} ({e.name}) needs an integer time in ns and numbers x, y, z",

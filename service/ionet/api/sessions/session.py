@@ -226,6 +226,8 @@ class Session:
                 await asyncio.wait_for(self.gone.wait(), wait)  # a departure ends the wait
         if self.gone.is_set():
             self._abandoned = True  # nobody waits for these: never inferred, nor checkpointed
+            for job in jobs:
+                self.metrics.windows_abandoned.labels(model=job.model).inc()
             return
         stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
         futures = [self.batcher.submit(j.model, j.window) for j in jobs]

@@ -20,6 +20,7 @@ DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
 # rows outside are dropped (`out_of_range`) rather than turned into non-finite poses.
 T_MAX, ACC_MAX, GYRO_MAX = 1e10, 1e3, 1e2
+POSITION_MAX, PSI_MAX = 1e7, 1e3  # m (any local frame on Earth), rad
 # A message nests 3 deep; numbers have at most 17 significant digits, written out in <= 40.
 MAX_DEPTH, MAX_NUMBER_CHARS = 8, 40
 
@@ -34,13 +35,14 @@ class FrameError(ApiError):
 
 
 class Initial(BaseModel):
-    """Starting pose: metres and radians (psi counter-clockwise from +x)."""
+    """Starting pose: metres and radians (psi counter-clockwise from +x), within POSITION_MAX
+    and PSI_MAX: a pose beyond them would lose the centimetres to float rounding."""
 
     model_config = ConfigDict(strict=True, allow_inf_nan=False)
 
-    x: float = 0.0
-    y: float = 0.0
-    psi: float = 0.0
+    x: float = Field(default=0.0, ge=-POSITION_MAX, le=POSITION_MAX)
+    y: float = Field(default=0.0, ge=-POSITION_MAX, le=POSITION_MAX)
+    psi: float = Field(default=0.0, ge=-PSI_MAX, le=PSI_MAX)
 
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.x, self.y, self.psi)
