@@ -23,10 +23,24 @@ def test_poses_come_back_exactly_and_after_t() -> None:
     sent = poses(50)
     for i in range(0, 50, 3):
         log.extend(sent[i : i + 3])
-    assert log.since(None) == sent  # float64 columns: bit-identical values, `moving` kept
-    assert [p.moving for p in log.since(None)[:6]] == [False, True, True, True, True, False]
-    assert log.since(sent[19].t) == sent[20:]
-    assert log.since(sent[-1].t) == [] and log.evicted == 0
+    assert log.page(None, 100) == (sent, False)  # float64 columns: bit-identical, `moving` kept
+    assert [p.moving for p in log.page(None, 6)[0]] == [False, True, True, True, True, False]
+    assert log.page(sent[19].t, 100) == (sent[20:], False)
+    assert log.page(sent[-1].t, 100) == ([], False) and log.evicted == 0
+
+
+def test_pages_cover_the_log_once_each() -> None:
+    log = PoseLog("s")
+    sent = poses(50)
+    log.extend(sent)
+    got, after, more = [], None, True
+    while more:
+        page, more = log.page(after, 7)
+        got += page
+        after = page[-1].t
+    assert got == sent
+    assert log.page(None, 7, until=sent[9].t) == (sent[:7], True)
+    assert log.page(sent[6].t, 7, until=sent[9].t) == (sent[7:10], False)
 
 
 def test_the_log_is_bounded_and_counts_what_fell_off(monkeypatch) -> None:
@@ -36,7 +50,7 @@ def test_the_log_is_bounded_and_counts_what_fell_off(monkeypatch) -> None:
         log.extend(poses(10, k))
     assert 100 <= len(log) <= 110
     assert log.evicted == 1000 - len(log)
-    assert log.since(None) == poses(len(log), 1000 - len(log))
+    assert log.page(None, 1000) == (poses(len(log), 1000 - len(log)), False)
 
 
 def test_a_pose_costs_about_34_bytes() -> None:

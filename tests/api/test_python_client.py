@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import threading
 from pathlib import Path
 
 import pytest
+from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, serve, walk
 from ionet_client import (
@@ -72,6 +74,10 @@ def test_device_poses_are_the_streamed_poses(server: Server) -> None:
         assert logged["poses"] == streamed
         later = rest.device_poses("polled-phone.1", since=streamed[-6]["t"])["poses"]
         assert later == streamed[-5:]
+        assert rest.device_poses("polled-phone.1", page=7)["poses"] == streamed  # 6 pages
+        first = server.get("/v1/devices/polled-phone.1/poses?limit=7").json()
+        assert first["poses"] == streamed[:7] and first["next"] == streamed[6]["t"]
+        assert server.get("/v1/devices/polled-phone.1/poses?limit=0").status_code == 400
         with pytest.raises(TrajectoryError) as err:
             rest.device_poses("never-streamed")
         assert (err.value.status, err.value.code) == (404, "unknown_device")
@@ -161,3 +167,22 @@ def test_a_stream_survives_a_server_restart(tmp_path: Path) -> None:
     assert len(after) == (len(rows) - 400) // 10
     # The new session started at the old one's last pose (the phone lies still at first).
     assert abs(after[0]["x"] - last["x"]) < 1.0 and abs(after[0]["y"] - last["y"]) < 1.0
+
+
+def test_a_watcher_gets_the_log_first_then_new_poses(server: Server) -> None:
+    """The log is sent in pages as the socket takes them, then the live poses follow on."""
+    rows = walk("handheld", 4.0, seed=23).tolist()
+    with connect_sync(server.ws, "watched-log", attachment="handheld") as client:
+        streamed = stream_sync(client, rows)
+
+    async def watch(query: str, count: int) -> list[dict]:
+        url = f"{server.ws}/v1/watch?device_id=watched-log{query}"
+        async with ws_connect(url) as ws:
+            got = [json.loads(await ws.recv()) for _ in range(count + 1)]
+        return got
+
+    whole = asyncio.run(watch("", len(streamed)))
+    tail = asyncio.run(watch(f"&since={streamed[9]['t']}", len(streamed) - 10))
+    assert whole[0]["type"] == "watching"
+    assert [{k: v for k, v in m.items() if k != "type"} for m in whole[1:]] == streamed
+    assert [m["t"] for m in tail[1:]] == [p["t"] for p in streamed[10:]]

@@ -319,3 +319,26 @@ def test_clients_that_send_a_big_frame_and_vanish_free_their_slots_at_once(tmp_p
         )
     assert got.end["type"] == "end" and len(got.poses) == 40  # admitted: the slots are free
     assert abandoned > 0 and inferred - 40 < 3 * 200  # the rest of each frame never inferred
+
+
+def test_json_frames_have_a_smaller_limit_than_binary_ones(tmp_path: Path) -> None:
+    """Parsing JSON samples holds the event loop; a JSON frame over IONET_MAX_JSON_FRAME_BYTES
+    is refused before parsing, and the message says what to send instead."""
+    rows = np.tile(frame(0), (20, 1))  # 200 samples: ~12 KB of JSON, 6.4 KB of binary
+    env = {"IONET_MAX_JSON_FRAME_BYTES": "8192"}
+    with serve(tmp_path / "ionet.log", env=env) as srv:
+        url = f"{srv.ws}/v1/stream?device_id=json-big"
+        big = json_frame(0, rows)
+        assert 8192 < len(big) < int(SERVER_ENV["IONET_MAX_FRAME_BYTES"])
+        got, code, _ = asyncio.run(closing(url, HELLO, big))
+        fine = asyncio.run(closing(url, HELLO, binary_frame(0, rows), json.dumps({"type": "end"})))
+    assert got[-1]["code"] == "frame_too_big" and "binary" in got[-1]["message"] and code == 1009
+    assert fine[1] == 1000 and fine[0][-1]["type"] == "end"
+
+
+def test_a_frame_over_the_hard_cap_still_gets_its_error(server: Server) -> None:
+    """Over twice IONET_MAX_FRAME_BYTES the socket layer cuts the message off unread."""
+    limit = int(SERVER_ENV["IONET_MAX_FRAME_BYTES"])
+    huge = b"\0" * (2 * limit + 1)
+    got, code, _ = asyncio.run(closing(f"{server.ws}/v1/stream?device_id=huge", HELLO, huge))
+    assert got[-1]["code"] == "frame_too_big" and code == 1009

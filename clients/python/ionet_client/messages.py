@@ -96,6 +96,7 @@ class DevicePoses(TypedDict):
     session: str
     poses: list[Pose]
     evicted: int  # poses that fell off the device's hour of history
+    next: NotRequired[float | None]  # where more follow: `since` for the next page
 
 
 def parse(raw: str | bytes) -> ServerMessage:

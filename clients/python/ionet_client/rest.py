@@ -21,6 +21,7 @@ from ionet_client.stream import Initial
 from ionet_client.wire import Rows, rows_of
 
 DEFAULT_BACKOFF = Backoff(attempts=3)
+PAGE = 1000  # device poses per request (the server serves at most 10,000)
 
 
 def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
@@ -34,6 +35,18 @@ def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
 
 def _since(since: float | None) -> dict[str, float]:
     return {} if since is None else {"since": since}
+
+
+def _page(since: float | None, page: int) -> dict[str, float]:
+    return {**_since(since), "limit": page}
+
+
+def _joined(answer: DevicePoses, more: DevicePoses) -> DevicePoses:
+    """Two pages of device poses as one; a page of another session (the device started one
+    meanwhile) ends the answer instead."""
+    if more["session"] != answer["session"]:
+        return {**answer, "next": None}
+    return {**more, "poses": answer["poses"] + more["poses"]}
 
 
 def _headers(token: str | None) -> dict[str, str]:
@@ -88,12 +101,18 @@ class RestClient:
         result: Trajectory = _poses(_answer(self._request("POST", "/v1/trajectory", json=body)))
         return result
 
-    def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
+    def device_poses(
+        self, device_id: str, since: float | None = None, page: int = PAGE
+    ) -> DevicePoses:
         """A device's current session's poses (after `since`, a pose time [s]), whichever
-        way it streams (`GET /v1/devices/{device_id}/poses`; scope `watch` or `rest`)."""
+        way it streams (`GET /v1/devices/{device_id}/poses`; scope `watch` or `rest`), all
+        of them, fetched `page` at a time (the server's pages hold at most 10,000)."""
         path = f"/v1/devices/{quote(device_id, safe='')}/poses"
-        result: DevicePoses = _poses(_answer(self._request("GET", path, params=_since(since))))
-        return result
+        answer: DevicePoses = _poses(_answer(self._request("GET", path, params=_page(since, page))))
+        while answer.get("next") is not None:
+            params = _page(answer["next"], page)
+            answer = _joined(answer, _poses(_answer(self._request("GET", path, params=params))))
+        return answer
 
     def models(self) -> dict[str, Any]:
         """The model manifest (`GET /v1/models`)."""
@@ -158,12 +177,17 @@ class AsyncRestClient:
         )
         return result
 
-    async def device_poses(self, device_id: str, since: float | None = None) -> DevicePoses:
+    async def device_poses(
+        self, device_id: str, since: float | None = None, page: int = PAGE
+    ) -> DevicePoses:
         path = f"/v1/devices/{quote(device_id, safe='')}/poses"
-        result: DevicePoses = _poses(
-            _answer(await self._request("GET", path, params=_since(since)))
-        )
-        return result
+        params = _page(since, page)
+        answer: DevicePoses = _poses(_answer(await self._request("GET", path, params=params)))
+        while answer.get("next") is not None:
+            params = _page(answer["next"], page)
+            more = _poses(_answer(await self._request("GET", path, params=params)))
+            answer = _joined(answer, more)
+        return answer
 
     async def models(self) -> dict[str, Any]:
         result: dict[str, Any] = _answer(await self._request("GET", "/v1/models"))

@@ -49,6 +49,10 @@ class Settings(BaseSettings):
     stream_burst_windows: int = Field(default=50, ge=1)
     # Largest WebSocket message [bytes]; larger ones close the stream with 1009.
     max_frame_bytes: int = Field(default=1 << 20, ge=1024)
+    # Largest JSON text message [bytes] (at most max_frame_bytes): parsing JSON samples costs
+    # the event loop ~70 us a sample, so 128 KiB (~1,000 samples) holds it ~10 ms; larger
+    # batches go in binary frames, which cost next to nothing to read.
+    max_json_frame_bytes: int = Field(default=1 << 17, ge=1024)
     # Largest REST body [bytes] and most samples per REST request (1 h at 100 Hz); else 413.
     max_body_bytes: int = Field(default=64 << 20, ge=1024)
     max_rest_samples: int = Field(default=360_000, ge=1)

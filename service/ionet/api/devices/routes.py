@@ -18,11 +18,22 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
-from ionet.api.sessions.outbox import Close, Outbox, pose_dict
+from ionet.api.sessions.outbox import Close, Outbox, pose_dict, pose_text
+from ionet.api.sessions.pose_log import PoseLog
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})
+PAGE, MAX_PAGE = 1000, 10_000  # poses per GET by default, and at most
+WATCH_PAGE = 200  # poses a watcher's first fill takes from the log between socket writes
+
+
+def _limit(value: str | None) -> int:
+    if value is None:
+        return PAGE
+    if not value.isdigit() or not 1 <= int(value) <= MAX_PAGE:
+        raise ApiError(Code.BAD_PARAMETER, f"limit must be an integer 1-{MAX_PAGE}: {value!r}")
+    return int(value)
 
 
 def _since(value: str | None) -> float | None:
@@ -46,19 +57,33 @@ def _since(value: str | None) -> float | None:
 async def poses(request: Request, device_id: str) -> JSONResponse:
     service: Service = request.app.state.service
     since = _since(request.query_params.get("since"))
+    limit = _limit(request.query_params.get("limit"))
     log = service.devices.logs.get(device_id)
     if log is None:
         raise ApiError(Code.UNKNOWN_DEVICE, f"no session of device {device_id!r} is known")
+    page, more = log.page(since, limit)
     body = {
         "device_id": device_id,
         "session": log.session,
-        "poses": [pose_dict(p) for p in log.since(since)],
+        "poses": [pose_dict(p) for p in page],
         "evicted": log.evicted,
+        "next": page[-1].t if more else None,  # `since` for the next page
     }
     return JSONResponse(body)
 
 
-async def _send(ws: WebSocket, outbox: Outbox) -> None:
+async def _send(
+    ws: WebSocket, outbox: Outbox, log: PoseLog | None, since: float | None, until: float | None
+) -> None:
+    watching = await outbox.get()
+    assert isinstance(watching, str)
+    await ws.send_text(watching)
+    more, after = log is not None, since
+    while log is not None and more:  # the log first, as fast as the socket takes it
+        page, more = log.page(after, WATCH_PAGE, until)
+        for pose in page:
+            await ws.send_text(pose_text(pose))
+        after = page[-1].t if page else after
     while True:
         item = await outbox.get()
         if isinstance(item, Close):
@@ -82,8 +107,8 @@ async def watch(ws: WebSocket) -> None:
         since = _since(ws.query_params.get("since"))
     except ApiError as err:
         return await refuse(ws, service.metrics, err)
-    outbox = service.devices.watch(device, since)
-    sender = asyncio.create_task(_send(ws, outbox))
+    outbox, log, until = service.devices.watch(device)
+    sender = asyncio.create_task(_send(ws, outbox, log, since, until))
     try:
         with contextlib.suppress(WebSocketDisconnect, OSError):
             while (await ws.receive())["type"] != "websocket.disconnect":

@@ -61,14 +61,25 @@ class PoseLog:
             del self.moving[:excess]
             self.evicted += excess
 
-    def since(self, t: float | None) -> list[Pose]:
-        """Poses after device time `t` (all with None), of the last LOG_POSES or a tenth more."""
+    @property
+    def last_t(self) -> float | None:
+        return self.columns[0][-1] if len(self) else None
+
+    def page(
+        self, after: float | None, limit: int, until: float | None = None
+    ) -> tuple[list[Pose], bool]:
+        """Up to `limit` poses after device time `after` (from the first with None) and up to
+        `until` (to the last with None), and whether more follow within that span. Served in
+        pages so that no reader holds the event loop for an hour of poses at once."""
         ts, xs, ys, psis = self.columns
-        start = 0 if t is None else bisect_right(ts, t)  # a session's times only increase
-        return [
+        start = 0 if after is None else bisect_right(ts, after)  # times only increase
+        end = len(self) if until is None else bisect_right(ts, until)
+        stop = min(start + limit, end)
+        poses = [
             Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]], self.moving[i] == 1)
-            for i in range(start, len(self))
+            for i in range(start, stop)
         ]
+        return poses, stop < end
 
 
 class DevicePoses:
@@ -101,17 +112,17 @@ class DevicePoses:
             except ApiError as err:  # a watcher that never reads: let it go
                 outbox.close(Close(err.close_code, err.close_reason))
 
-    def watch(self, device: str, since: float | None) -> Outbox:
-        """A watcher's send queue, primed with the current session's poses after `since`."""
+    def watch(self, device: str) -> tuple[Outbox, PoseLog | None, float | None]:
+        """A watcher's send queue of new poses (primed with the `watching` message), the
+        current session's log and the time of its last pose: what the watcher is sent from
+        the log first, page by page as its socket takes them."""
         outbox = Outbox(WATCH_QUEUE)
         log = self.logs.get(device)
         outbox.put_control(
             {"type": "watching", "device_id": device, "session": log.session if log else None}
         )
-        if log is not None:
-            outbox.put_poses(log.since(since), time.monotonic())
         self.watchers.setdefault(device, set()).add(outbox)
-        return outbox
+        return outbox, log, log.last_t if log else None
 
     def unwatch(self, device: str, outbox: Outbox) -> None:
         watchers = self.watchers.get(device)

@@ -61,10 +61,15 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
     if session.outbox.closing or session.draining:
         return  # past the checkpoint the client resumes from: it resends these samples
     data, text = message.get("bytes"), message.get("text")
-    size = len(data) if data is not None else len((text or "").encode())
-    if size > service.settings.max_frame_bytes:
-        limit = service.settings.max_frame_bytes
-        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{size} bytes over {limit}"))
+    s = service.settings
+    if data is not None and len(data) > s.max_frame_bytes:
+        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{len(data)} bytes over {s.max_frame_bytes}"))
+        return
+    size = len((text or "").encode()) if data is None else 0
+    if size > min(s.max_json_frame_bytes, s.max_frame_bytes):
+        limit = min(s.max_json_frame_bytes, s.max_frame_bytes)
+        what = f"a JSON message of {size} bytes over {limit}; send samples in binary frames"
+        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{what} (up to {s.max_frame_bytes} bytes)"))
         return
     msg: ClientMessage | FrameError
     try:

@@ -21,6 +21,11 @@ import socket
 from uvicorn._types import ASGISendEvent
 from uvicorn.protocols.utils import ClientDisconnected
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+from websockets.exceptions import PayloadTooBig
+from websockets.frames import Frame, Opcode
+
+from ionet.api.errors import ApiError, Code
+from ionet.api.errors_ws import error_frame
 
 # Messages up to SMALL bytes, up to QUEUED of them, wait for the app without pausing reading.
 SMALL = 16384
@@ -66,6 +71,16 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
                 # app handles, not the RuntimeError uvicorn raises for an app's own mistake.
                 raise ClientDisconnected
             await super().send(message)
+
+        def handle_parser_exception(self) -> None:
+            # A message over ws_max_size is never buffered whole, so the app cannot answer
+            # it; the client still gets its `frame_too_big` error before the 1009.
+            if isinstance(self.conn.parser_exc, PayloadTooBig):
+                limit = self.config.ws_max_size
+                err = ApiError(Code.FRAME_TOO_BIG, f"a message over {limit} bytes")
+                text = Frame(Opcode.TEXT, error_frame(err).encode())
+                self.transport.write(text.serialize(mask=False))
+            super().handle_parser_exception()
 
         def keepalive_timeout(self) -> None:
             if self.read_paused or self.heard_at > self.ping_sent_at:
