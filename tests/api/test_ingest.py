@@ -104,7 +104,7 @@ def rest_poses(server: Server, rows: np.ndarray) -> list[dict[str, Any]]:
 def poll_poses(server: Server, device: str, count: int) -> dict[str, Any]:
     deadline = time.monotonic() + 60
     while True:
-        r = server.get(f"/v1/devices/{device}/poses")
+        r = server.get(f"/v1/devices/{device}/poses?limit=10000")
         if r.status_code == 200 and len(r.json()["poses"]) >= count:
             return dict(r.json())
         assert time.monotonic() < deadline, f"{device}: {r.status_code} {r.text[:300]}"
@@ -274,3 +274,25 @@ def test_a_new_session_id_starts_a_new_session(
     r = server.post(url, json=second)
     assert r.status_code == 200 and r.json()["session"] != old
     assert server.get("/v1/devices/switcher/poses").json()["session"] == r.json()["session"]
+
+
+def test_a_backlog_pushed_without_pause_lands_whole(tmp_path: Path) -> None:
+    """A 100 s walk pushed as 1 s batches as fast as the client can (an app after a dead
+    spot), to a server queueing 20 s of a device: every batch is answered 200, or 503 with a
+    Retry-After and 200 when retried then, and every pose is REST's."""
+    rows = walk("handheld", 101.0, seed=31)[:10_000]
+    ns = EPOCH_NS + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
+    rows = np.column_stack([ns / 1e9, rows[:, 1:]])
+    env = {"IONET_INGEST_QUEUE_S": "20"}
+    with serve(tmp_path / "ionet.log", env=env) as srv:
+        refused = []
+        for push in pushes(ns, rows, ios=False):
+            while (r := srv.post("/v1/ingest/sensor-logger", json=push)).status_code == 503:
+                assert r.json()["code"] == "overloaded", r.text
+                refused.append(float(r.headers["Retry-After"]))
+                time.sleep(refused[-1])
+            assert r.status_code == 200, r.text
+        want = rest_poses(srv, rows)
+        got = poll_poses(srv, "app-uuid", len(want))
+    assert refused and all(1 <= wait <= 20 for wait in refused)
+    assert_same_poses(got["poses"], want)

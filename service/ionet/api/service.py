@@ -129,13 +129,15 @@ class Service:
         m.poses.inc(answer.poses)
         return answer.body
 
-    async def open_session(self, device_id: str, client: str) -> Session:
-        """A new session for `device_id`, from now on its owner in the state store. An older
-        connection of the device is closed (`replaced`) after a last checkpoint, which is what
-        the new one resumes from."""
+    async def open_session(self, device_id: str, client: str, rate: float | None = None) -> Session:
+        """A new session for `device_id`, from now on its owner in the state store, worked at
+        `rate` times real time (default IONET_STREAM_RATE). An older connection of the device
+        is closed (`replaced`) after a last checkpoint, which is what the new one resumes
+        from."""
         assert self.registry is not None and self.batcher is not None
         s = self.settings
-        bucket = WindowBucket(s.stream_rate * RATE_HZ / STRIDE, s.stream_burst_windows)
+        rate = s.stream_rate if rate is None else rate
+        bucket = WindowBucket(rate * RATE_HZ / STRIDE, s.stream_burst_windows)
         session = Session(
             device_id, self.registry, self.batcher, self.metrics, s.send_queue,
             s.max_inflight_windows, self.checkpoints, s.checkpoint_strides, client, bucket,

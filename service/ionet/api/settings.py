@@ -47,6 +47,12 @@ class Settings(BaseSettings):
     stream_rate: float = Field(default=1.5, ge=0.0)
     # ... after a burst of this many windows (a reconnecting phone resending a few seconds).
     stream_burst_windows: int = Field(default=50, ge=1)
+    # The same for devices pushing over HTTP (Sensor Logger): their pushes are often a backlog
+    # (a phone after a dead spot), worked off at this multiple of real time. 0: no limit.
+    ingest_rate: float = Field(default=10.0, ge=0.0)
+    # Device time [s] of pushed samples one device may have waiting (a backlog after a dead
+    # spot, whatever its batches); beyond it a push gets 503 with a Retry-After.
+    ingest_queue_s: float = Field(default=600.0, gt=0.0)
     # Largest WebSocket message [bytes]; larger ones close the stream with 1009.
     max_frame_bytes: int = Field(default=1 << 20, ge=1024)
     # Largest JSON text message [bytes] (at most max_frame_bytes): parsing JSON samples costs

@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -26,11 +27,11 @@ from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close
 from ionet.api.sessions.session import Session
 from ionet.api.wire.protocol import SEQ_MOD, Imu
+from ionet.core.windows import RATE_HZ
 
 REORDER_S = 2.0  # device time a push may arrive late and still be put in order
 FLUSH_IDLE_S = 1.5
 CLOSE_IDLE_S = 300.0
-QUEUE_PUSHES = 64  # pushes waiting for the tracker before new ones get 503
 SEEN_IDS = 4096  # message ids remembered for dedupe
 ERRORS_KEPT = 20
 CLOSE_TIMEOUT_S = 30.0
@@ -53,7 +54,8 @@ class Feed:
         self.session = session
         self.session.start(None, service.ready_info)
         self._reorder = Reorder(REORDER_S)
-        self._queue: asyncio.Queue[np.ndarray | None] = asyncio.Queue(QUEUE_PUSHES)
+        self._queue: asyncio.Queue[np.ndarray | None] = asyncio.Queue()
+        self._queued = 0  # samples in _queue
         self._seen: deque[str] = deque()
         self._seen_set: set[str] = set()
         self._seq = 0
@@ -76,11 +78,16 @@ class Feed:
         return False
 
     def put(self, message_id: object, rows: np.ndarray) -> None:
-        if self._queue.full():
+        s = self.service.settings
+        bound = round(s.ingest_queue_s * RATE_HZ)
+        excess = self._queued + len(rows) - bound
+        if excess > 0 and self._queued:
+            # Retry once enough has been worked off, at the pace a backlog is worked.
+            rate = RATE_HZ * max(s.ingest_rate, 1.0)
             raise ApiError(
                 Code.OVERLOADED,
-                f"{QUEUE_PUSHES} pushes of this device still queued",
-                self.service.settings.retry_after_s,
+                f"{self._queued} samples of this device still queued (at most {bound})",
+                float(math.ceil(excess / rate)),
             )
         if message_id is not None:
             self._seen.append(str(message_id))
@@ -88,6 +95,7 @@ class Feed:
             if len(self._seen) > SEEN_IDS:
                 self._seen_set.discard(self._seen.popleft())
         if len(rows):
+            self._queued += len(rows)
             self._queue.put_nowait(rows)
 
     async def close(self) -> None:
@@ -115,6 +123,7 @@ class Feed:
                 await self._push(self._reorder.flush())
                 await self.session.finish()
                 return
+            self._queued -= len(rows)
             await self._push(self._reorder.add(rows))
 
     async def _drain(self) -> None:
@@ -153,7 +162,9 @@ class Feeds:
         refusal = service.refusal(device_id, client)
         if refusal is not None:
             raise refusal
-        session = await service.open_session(device_id, client)
+        # A push is often a backlog (a phone after a dead spot): worked at IONET_INGEST_RATE
+        # times real time, not a live stream's share.
+        session = await service.open_session(device_id, client, service.settings.ingest_rate)
         feed = Feed(service, session, key, self._ended)
         self.feeds[device_id] = feed
         return feed
