@@ -21,6 +21,7 @@ from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, serve, walk
 from ionet.api.ingest.convention import STANDARD_GRAVITY
+from ionet.api.ingest.routes import INLINE_BYTES
 from ionet.core.readers import load_recording
 
 EPOCH_NS = 1_765_800_000_000_000_000
@@ -296,3 +297,26 @@ def test_a_backlog_pushed_without_pause_lands_whole(tmp_path: Path) -> None:
         got = poll_poses(srv, "app-uuid", len(want))
     assert refused and all(1 <= wait <= 20 for wait in refused)
     assert_same_poses(got["poses"], want)
+
+
+def test_a_big_push_is_read_by_a_worker_alike(server: Server) -> None:
+    """A push over INLINE_BYTES is read in a REST worker process, not on the event loop: its
+    poses are the same as REST's, and a bad one is refused alike."""
+    rows = walk("handheld", 21.0, seed=32)[:2000]
+    ns = EPOCH_NS + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
+    rows = np.column_stack([ns / 1e9, rows[:, 1:]])
+    batches = pushes(ns, rows, ios=True)  # each with the same sensors: one push of all
+    whole = {
+        **batches[0],
+        "sessionId": "big-1",
+        "payload": [e for b in batches for e in b["payload"]],
+    }
+    body = json.dumps(whole).encode()
+    assert len(body) > INLINE_BYTES
+    r = server.post("/v1/ingest/sensor-logger?device_id=big-push", content=body)
+    assert r.status_code == 200 and r.json()["samples"] == 2000, r.text
+    got = poll_poses(server, "big-push", 199)
+    assert_same_poses(got["poses"], rest_poses(server, rows))
+    whole["payload"][5]["values"]["x"] = "1e999"
+    bad = server.post("/v1/ingest/sensor-logger?device_id=big-bad", content=json.dumps(whole))
+    assert (bad.status_code, bad.json()["code"]) == (400, "bad_samples"), bad.text

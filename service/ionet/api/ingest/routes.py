@@ -14,12 +14,14 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.ingest.convention import FRAMES
 from ionet.api.ingest.feed import Feeds
-from ionet.api.ingest.sensor_logger import PushError, convert, parse
+from ionet.api.ingest.sensor_logger import Pushed, PushError, convert, read, read_apart
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
+# Bodies up to this are read here (~20 ms of the event loop); bigger ones in a REST worker.
+INLINE_BYTES = 256 << 10
 # What a push may answer, for the OpenAPI schema (starting its session: not ready, overloaded).
 ERRORS = error_responses(
     *AUTH_CODES, Code.BAD_JSON, Code.BAD_SAMPLES, Code.BAD_PARAMETER, Code.BAD_DEVICE_ID,
@@ -37,7 +39,7 @@ async def sensor_logger(request: Request) -> JSONResponse:
     # The token first, so that no body is read for a client without one; the device it must
     # be for may come from the body.
     grant = authorize(request, Scope.STREAM, None, query_token=True)
-    push = parse(await read_body(request, service.settings.max_body_bytes))
+    push = await _read(service, await read_body(request, service.settings.max_body_bytes))
     if push.is_test:
         return JSONResponse({"status": "ok", "test": True})
     frame = request.query_params.get("frame")
@@ -72,3 +74,10 @@ async def sensor_logger(request: Request) -> JSONResponse:
             "frame": converted.convention.frame if converted.convention else None,
         }
     )
+
+
+async def _read(service: Service, body: bytes) -> Pushed:
+    if len(body) <= INLINE_BYTES:
+        return read(body)
+    pushed: Pushed = await service.rest.run(read_apart, body)
+    return pushed

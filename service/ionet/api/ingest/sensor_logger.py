@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import Convention, detect
+from ionet.api.rest.worker import Refusal
 
 USED = ("accelerometer", "totalacceleration", "gravity", "gyroscope")
 
@@ -144,7 +145,44 @@ def merge(
     return np.column_stack([ns / 1e9, f * convention.factor, _at(gyro, ns)]), convention
 
 
-def convert(push: Push, convention: Convention | None, frame: str | None) -> Converted:
+@dataclass
+class Pushed:
+    """A push read: its identifiers and its sensors' series, all that `convert` needs."""
+
+    message_id: int | str | None
+    session_id: str | int | None
+    device_id: str | None
+    is_test: bool
+    ignored: int  # entries of sensors the service does not use
+    series: dict[str, Series]
+    unusable: tuple[str, int] | None  # why its entries cannot be used, and how many
+
+
+def read(body: bytes) -> Pushed:
+    """A push body read (ApiError for one that is not a push). Entries that cannot be used
+    are noted, not raised: the device and dedupe checks come first."""
+    push = parse(body)
+    try:
+        series, unusable = _series(push), None
+    except PushError as err:
+        series, unusable = {}, (err.message, err.rows)
+    ignored = sum(e.name not in USED for e in push.payload)
+    return Pushed(push.message_id, push.session_id, push.device_id, push.is_test, ignored,
+                  series, unusable)  # fmt: skip
+
+
+def read_apart(body: bytes) -> Pushed | Refusal:
+    """`read` in a REST worker process (a big push would hold the event loop): a refusal
+    comes back as data."""
+    try:
+        return read(body)
+    except ApiError as err:
+        return Refusal(err.code, err.message)
+
+
+def convert(pushed: Pushed, convention: Convention | None, frame: str | None) -> Converted:
     """Wire rows of a push; `convention` is the session's, detected here from its first push."""
-    rows, convention = merge(_series(push), convention, frame)
-    return Converted(rows, convention, sum(e.name not in USED for e in push.payload))
+    if pushed.unusable is not None:
+        raise PushError(*pushed.unusable)
+    rows, convention = merge(pushed.series, convention, frame)
+    return Converted(rows, convention, pushed.ignored)

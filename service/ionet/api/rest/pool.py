@@ -14,6 +14,7 @@ import asyncio
 import logging
 import multiprocessing
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -66,6 +67,13 @@ class RestPool:
         self, body: bytes, content_type: str, query: dict[str, str], model: dict[str, Any]
     ) -> Answer:
         """A trajectory computed by a worker; raises `ApiError` for a refused request."""
+        limit = self.settings.max_rest_samples
+        answer: Answer = await self.run(worker.compute, body, content_type, query, limit, model)
+        return answer
+
+    async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """`fn(*args)` in a worker (a module-level function, its answer pickled back), at most
+        IONET_REST_CONCURRENCY at a time; a `worker.Refusal` answer is raised as ApiError."""
         if not self.ready:
             raise ApiError(Code.NOT_READY, self.failure or "REST workers starting")
         if self._slots.locked() and self._waiting >= self.settings.rest_queue:
@@ -85,9 +93,7 @@ class RestPool:
             self._slots.release()
             raise ApiError(Code.NOT_READY, "REST workers starting")
         try:
-            limit = self.settings.max_rest_samples
-            job = executor.submit(worker.compute, body, content_type, query, limit, model)
-            out = await asyncio.wrap_future(job)
+            out = await asyncio.wrap_future(executor.submit(fn, *args))
         except BrokenProcessPool:
             # A worker died (killed for memory, say): no later job could run on this pool.
             if executor is self._executor:  # the first job to notice restarts it

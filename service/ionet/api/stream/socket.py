@@ -39,8 +39,8 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
         def connection_made(self, transport: asyncio.BaseTransport) -> None:
             self.heard_at = 0.0  # loop time the peer last sent anything
             sock = transport.get_extra_info("socket")
-            if sock is not None:
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, nbytes)
+            if sock is not None:  # Linux doubles what is set (its bookkeeping): ask for half
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, max(nbytes // 2, 2048))
             if isinstance(transport, asyncio.WriteTransport):
                 transport.set_write_buffer_limits(high=nbytes)
             super().connection_made(transport)
