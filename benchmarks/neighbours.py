@@ -1,0 +1,331 @@
+"""Streams beside heavy neighbours and a failing Redis: one `ionet serve` with a real
+redis-server, 20 real-time devices (benchmarks.stream_load's), and one neighbour per scenario
+during the measured window:
+
+    python -m benchmarks.neighbours                    # every scenario
+    python -m benchmarks.neighbours --only poses,hang
+
+poses     30 concurrent readers of a device's 1-hour pose log, every page of it
+watchers  30 watchers of that device without `since` (the whole log each, then closed)
+json      four 1 MiB JSON frames
+vanish    60 clients that each send a 1 MiB binary frame and vanish
+restart   Redis restarted empty
+hang      Redis stopped (SIGSTOP) for 20 s
+push      one 20 MB Sensor Logger push
+
+Bars (issue 21): the devices' p99 <= 100 ms and none closed; the event loop's longest stall
+<= 50 ms, seen as the slowest of /healthz probes sent every 20 ms (each needs the loop);
+vanish: the 60 slots free within 2 s of the last departure; restart and hang: checkpoints
+saved again within 5 s of Redis answering. The server runs with IONET_STREAM_RATE=0 so that
+the 1-hour log is streamed in seconds (the devices are real time anyway). Results: --out
+(results.md, results.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import httpx
+import numpy as np
+from websockets.sync.client import connect as ws_connect
+
+from benchmarks.data import load_sources, save_sources
+from benchmarks.progress import log
+from benchmarks.server import Server, free_port, start_server, wait_idle
+from benchmarks.step import run_step
+from benchmarks.stream_load import parse_args
+from ionet.api.wire import layout
+from ionet.core.synthetic import synthesize
+from ionet_client import RestClient, connect_sync
+
+ROOT = Path(__file__).resolve().parents[1]
+# The push last: its session works off 20 MB of samples and then idles for minutes.
+SCENARIOS = ("poses", "watchers", "json", "vanish", "restart", "hang", "push")
+DEVICES, P99_MS, STALL_MS = 20, 100.0, 50.0
+LOG_DEVICE, LOG_S = "hour-log", 3600.0
+HANG_S = 20.0
+MIB = 1 << 20
+
+
+class Redis:
+    """A fresh, unpersisted redis-server on a free port, which a scenario restarts or hangs."""
+
+    def __init__(self, workdir: Path) -> None:
+        exe = shutil.which("redis-server")
+        if exe is None:
+            raise SystemExit("redis-server is not installed (apt-get install redis-server)")
+        self.port = free_port()
+        self.cmd = [exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
+                    "--appendonly", "no", "--dir", str(workdir)]  # fmt: skip
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.proc = self._start()
+
+    def _start(self) -> subprocess.Popen[bytes]:
+        proc = subprocess.Popen(self.cmd, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
+                    s.sendall(b"PING\r\n")
+                    if s.recv(16).startswith(b"+PONG"):
+                        return proc
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+
+    def restart(self) -> None:
+        self.stop()
+        self.proc = self._start()
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(10)
+
+
+class StallProbe:
+    """/healthz every 20 ms from a thread: each answer needs the server's event loop, so the
+    slowest one bounds its longest stall (plus a loopback round trip)."""
+
+    def __init__(self, base: str) -> None:
+        self.base = base
+        self.samples: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self) -> StallProbe:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        with httpx.Client(base_url=self.base, trust_env=False, timeout=30) as http:
+            while not self._stop.wait(0.02):
+                t0 = time.perf_counter()
+                http.get("/healthz")
+                self.samples.append(time.perf_counter() - t0)
+
+    @property
+    def max_ms(self) -> float:
+        return 1e3 * max(self.samples, default=float("nan"))
+
+
+def saved(server: Server) -> float:
+    return server.scrape().get(("ionet_checkpoints_total", (("result", "saved"),)), 0.0)
+
+
+def until(test: Callable[[], bool], timeout_s: float) -> float:
+    """Seconds until `test()` holds (polled every 50 ms); inf past `timeout_s`."""
+    t0 = time.monotonic()
+    while not test():
+        if time.monotonic() - t0 > timeout_s:
+            return float("inf")
+        time.sleep(0.05)
+    return time.monotonic() - t0
+
+
+def rows_of(seconds: float, seed: int) -> np.ndarray:
+    rec = synthesize("handheld", duration_s=seconds, seed=seed)
+    return np.column_stack([rec.t, rec.imu])
+
+
+def fill_log(base: str) -> None:
+    """A device with an hour of poses (binary frames, as fast as the server takes them)."""
+    rows = rows_of(LOG_S + 1.0, seed=5)
+    ws = "ws" + base.removeprefix("http")
+    with connect_sync(ws, LOG_DEVICE, attachment="handheld", binary=True) as client:
+        for lo in range(0, len(rows), 2000):
+            client.send(rows[lo : lo + 2000])
+        client.end()
+        for _ in client:
+            pass
+
+
+def read_poses(base: str) -> int:
+    with RestClient(base) as rest:
+        return len(rest.device_poses(LOG_DEVICE)["poses"])
+
+
+def watch_all(base: str, count: int) -> int:
+    url = "ws" + base.removeprefix("http") + f"/v1/watch?device_id={LOG_DEVICE}"
+    got = 0
+    with ws_connect(url, max_size=None) as ws:
+        while got < count:
+            got += json.loads(ws.recv())["type"] == "pose"
+    return got
+
+
+def push_body(megabytes: float) -> bytes:
+    """A Sensor Logger push of about `megabytes` (accelerometer, gravity, gyroscope)."""
+    seconds = megabytes * 26.0  # ~38 KB of entries per second at 100 Hz
+    rows = rows_of(seconds, seed=6)
+    ns = 1_765_800_000 * 10**9 + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
+    payload = []
+    for k, name in ((1, "totalacceleration"), (4, "gyroscope")):
+        xyz = rows[:, k : k + 3]
+        for t, v in zip(ns, xyz.tolist(), strict=True):
+            payload.append(
+                {"name": name, "time": int(t), "values": dict(zip("xyz", v, strict=True))}
+            )
+    return json.dumps({"messageId": 1, "sessionId": "big", "deviceId": "pusher",
+                       "payload": payload}).encode()  # fmt: skip
+
+
+def json_frame_of(nbytes: int) -> str:
+    still = [0.0, 0.0, 9.81, 0.0, 0.0, 0.0]
+    per = len(json.dumps([0.0, *still])) + 2
+    samples = [[k * 0.01, *still] for k in range(nbytes // per)]
+    return json.dumps({"type": "imu", "seq": 0, "samples": samples})
+
+
+def send_and_vanish(base: str, k: int, frame: bytes) -> None:
+    ws = ws_connect("ws" + base.removeprefix("http") + f"/v1/stream?device_id=vanish-{k}",
+                    max_size=None)  # fmt: skip
+    ws.send(frame)
+    ws.socket.shutdown(socket.SHUT_RDWR)  # gone without a close frame
+    ws.socket.close()
+
+
+def sessions(server: Server) -> float:
+    return server.scrape().get(("ionet_sessions", ()), 0.0)
+
+
+def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> None:
+    """Run one scenario's neighbour; what it measured goes into `extra`."""
+    base = server.base
+    if name == "poses":
+        with ThreadPoolExecutor(30) as pool:
+            extra["poses_read"] = sum(pool.map(lambda _: read_poses(base), range(30)))
+    elif name == "watchers":
+        count = read_poses(base)
+        with ThreadPoolExecutor(30) as pool:
+            extra["poses_watched"] = sum(pool.map(lambda _: watch_all(base, count), range(30)))
+    elif name == "push":
+        body = push_body(20.0)
+        extra["push_mb"] = round(len(body) / 1e6, 1)
+        r = httpx.post(f"{base}/v1/ingest/sensor-logger", content=body, timeout=120,
+                       trust_env=False)  # fmt: skip
+        extra["push_status"] = r.status_code
+    elif name == "json":
+        frame = json_frame_of(MIB - 1024)
+        codes = []
+        for k in range(4):
+            url = "ws" + base.removeprefix("http") + f"/v1/stream?device_id=json-{k}"
+            with ws_connect(url, max_size=None) as ws:
+                ws.send(frame)
+                codes += [json.loads(m).get("code") for m in ws if "error" in m]
+        extra["json_errors"] = sorted(set(codes))
+    elif name == "vanish":
+        still = np.tile([0.0, 0.0, 9.81, 0.0, 0.0, 0.0], (((MIB - 8) // 32), 1))
+        frame = layout.encode(0, np.arange(len(still)) * 0.01, still)
+        before = sessions(server)
+        with ThreadPoolExecutor(20) as pool:
+            list(pool.map(lambda k: send_and_vanish(base, k, frame), range(60)))
+        extra["slots_free_s"] = round(until(lambda: sessions(server) <= before, 30.0), 2)
+    elif name in ("restart", "hang"):
+        assert redis is not None
+        count = saved(server)
+        if name == "restart":
+            redis.restart()
+        else:
+            os.kill(redis.proc.pid, signal.SIGSTOP)
+            time.sleep(HANG_S)
+            count = saved(server)
+            os.kill(redis.proc.pid, signal.SIGCONT)
+        extra["checkpoints_again_s"] = round(until(lambda: saved(server) > count, 30.0), 2)
+
+
+def passed(name: str, p99: float, closed: int, stall: float, extra: dict) -> bool:
+    ok = p99 <= P99_MS and closed == 0 and stall <= STALL_MS
+    if name == "vanish":
+        ok = ok and extra["slots_free_s"] <= 2.0
+    if name in ("restart", "hang"):
+        ok = ok and extra["checkpoints_again_s"] <= 5.0
+    return ok
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| scenario | devices p99 / max ms | closed | lost | loop stall max ms "
+             "| measured | pass |", "|---|---:|---:|---:|---:|---|:---:|"]  # fmt: skip
+    for r in rows:
+        s = r["step"]
+        extra = ", ".join(f"{k} {v}" for k, v in r["extra"].items())
+        lines.append(f"| {r['name']} | {s['p99_ms']:.1f} / {s['max_ms']:.1f} | {s['closed']} "
+                     f"| {s['lost']} | {r['stall_ms']:.1f} | {extra} "
+                     f"| {'yes' if r['passed'] else 'no'} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.neighbours", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
+    p.add_argument("--warmup", type=float, default=6.0, help="seconds before measuring (6)")
+    p.add_argument("--measure", type=float, default=30.0, help="seconds measured (30)")
+    p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
+    p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
+    args = p.parse_args(argv)
+    names = args.only.split(",")
+    base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure)])
+    base.data, base.no_ceiling, base.p99_ms = args.data, True, P99_MS
+    out = args.out or ROOT / "out" / "benchmarks" / time.strftime("neighbours-%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="ionet-neighbours-"))
+    redis = Redis(work)
+    os.environ.update({"IONET_STATE_URL": redis.url, "IONET_STREAM_RATE": "0"})
+    try:
+        kind, sources = load_sources(args.data)
+        npz = work / "sources.npz"
+        save_sources(sources, npz)
+        rows = []
+        with start_server(base, out) as server:
+            if {"poses", "watchers"} & set(names):
+                log(f"{LOG_DEVICE}: streaming an hour of poses")
+                fill_log(server.base)
+            for name in names:
+                extra: dict = {}
+                # After the ramp and warm-up of run_step (3 s + N / 40, then --warmup), + 2 s.
+                start = 3.0 + DEVICES / 40 + args.warmup + 2.0
+                timer = threading.Timer(start, neighbour, (name, server, redis, extra))
+                log(f"{name}: {DEVICES} real-time devices ({kind} data), neighbour at {start} s")
+                with StallProbe(server.base) as probe:
+                    timer.start()
+                    step = run_step(base, server, npz, len(sources), DEVICES, work, None)
+                    timer.join()
+                stall = probe.max_ms
+                ok = passed(name, step.p99_ms, step.closed, stall, extra)
+                log(f"{name}: p99 {step.p99_ms:.1f} ms, stall {stall:.1f} ms, {extra}: "
+                    f"{'PASS' if ok else 'FAIL'}")  # fmt: skip
+                rows.append({"name": name, "step": asdict(step), "stall_ms": stall,
+                             "extra": extra, "passed": ok})  # fmt: skip
+                wait_idle(server)
+        report = markdown(rows)
+        (out / "results.md").write_text(report)
+        (out / "results.json").write_text(json.dumps(rows, indent=2))
+        print(report)
+        log(f"results in {out}")
+        return 0 if all(r["passed"] for r in rows) else 1
+    finally:
+        redis.stop()
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
