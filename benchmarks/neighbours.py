@@ -16,15 +16,18 @@ push      one 20 MB Sensor Logger push
 Bars (issue 21): the devices' p99 <= 100 ms and none closed; the event loop's longest stall
 <= 50 ms, seen as the slowest of /healthz probes sent every 20 ms (each needs the loop);
 vanish: the 60 slots free within 2 s of the last departure; restart and hang: checkpoints
-saved again within 5 s of Redis answering. The server runs with IONET_STREAM_RATE=0 so that
-the 1-hour log is streamed in seconds (the devices are real time anyway). Results: --out
-(results.md, results.json).
+saved again within 5 s of Redis answering. The log's server runs with IONET_STREAM_RATE=0
+so that the 1-hour log is streamed in seconds (the devices are real time anyway); the other
+scenarios run on a second server with the defaults. Results: --out (results.md,
+results.json).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import multiprocessing
 import os
 import shutil
 import signal
@@ -37,10 +40,13 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
+from multiprocessing.sharedctypes import Synchronized
+from multiprocessing.synchronize import Event as EventType
 from pathlib import Path
 
 import httpx
 import numpy as np
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect as ws_connect
 
 from benchmarks.data import load_sources, save_sources
@@ -55,6 +61,7 @@ from ionet_client import RestClient, connect_sync
 ROOT = Path(__file__).resolve().parents[1]
 # The push last: its session works off 20 MB of samples and then idles for minutes.
 SCENARIOS = ("poses", "watchers", "json", "vanish", "restart", "hang", "push")
+LOG_SCENARIOS = ["poses", "watchers"]  # on a server of their own, holding the hour's log
 DEVICES, P99_MS, STALL_MS = 20, 100.0, 50.0
 LOG_DEVICE, LOG_S = "hour-log", 3600.0
 HANG_S = 20.0
@@ -97,34 +104,36 @@ class Redis:
         self.proc.wait(10)
 
 
+def _probe(base: str, stop: EventType, slowest: Synchronized) -> None:
+    with httpx.Client(base_url=base, trust_env=False, timeout=30) as http:
+        while not stop.wait(0.02):
+            t0 = time.perf_counter()
+            http.get("/healthz")
+            slowest.value = max(slowest.value, time.perf_counter() - t0)
+
+
 class StallProbe:
-    """/healthz every 20 ms from a thread: each answer needs the server's event loop, so the
-    slowest one bounds its longest stall (plus a loopback round trip)."""
+    """/healthz every 20 ms from a process of its own (the neighbours' threads here would
+    delay it): each answer needs the server's event loop, so the slowest one bounds its
+    longest stall (plus a loopback round trip)."""
 
     def __init__(self, base: str) -> None:
-        self.base = base
-        self.samples: list[float] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
+        ctx = multiprocessing.get_context("spawn")
+        self._stop = ctx.Event()
+        self._slowest = ctx.Value("d", 0.0)
+        self._proc = ctx.Process(target=_probe, args=(base, self._stop, self._slowest))
 
     def __enter__(self) -> StallProbe:
-        self._thread.start()
+        self._proc.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
-        self._thread.join()
-
-    def _run(self) -> None:
-        with httpx.Client(base_url=self.base, trust_env=False, timeout=30) as http:
-            while not self._stop.wait(0.02):
-                t0 = time.perf_counter()
-                http.get("/healthz")
-                self.samples.append(time.perf_counter() - t0)
+        self._proc.join()
 
     @property
     def max_ms(self) -> float:
-        return 1e3 * max(self.samples, default=float("nan"))
+        return 1e3 * float(self._slowest.value)
 
 
 def saved(server: Server) -> float:
@@ -174,7 +183,7 @@ def watch_all(base: str, count: int) -> int:
 
 def push_body(megabytes: float) -> bytes:
     """A Sensor Logger push of about `megabytes` (accelerometer, gravity, gyroscope)."""
-    seconds = megabytes * 26.0  # ~38 KB of entries per second at 100 Hz
+    seconds = megabytes * 35.0  # ~29 KB of entries per second at 100 Hz
     rows = rows_of(seconds, seed=6)
     ns = 1_765_800_000 * 10**9 + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
     payload = []
@@ -189,18 +198,19 @@ def push_body(megabytes: float) -> bytes:
 
 
 def json_frame_of(nbytes: int) -> str:
+    """An imu message of just under `nbytes`."""
     still = [0.0, 0.0, 9.81, 0.0, 0.0, 0.0]
-    per = len(json.dumps([0.0, *still])) + 2
-    samples = [[k * 0.01, *still] for k in range(nbytes // per)]
-    return json.dumps({"type": "imu", "seq": 0, "samples": samples})
+    samples = [[k * 0.01, *still] for k in range(nbytes // 30)]
+    while len(text := json.dumps({"type": "imu", "seq": 0, "samples": samples})) > nbytes:
+        del samples[-len(samples) // 20 :]
+    return text
 
 
 def send_and_vanish(base: str, k: int, frame: bytes) -> None:
-    ws = ws_connect("ws" + base.removeprefix("http") + f"/v1/stream?device_id=vanish-{k}",
-                    max_size=None)  # fmt: skip
-    ws.send(frame)
-    ws.socket.shutdown(socket.SHUT_RDWR)  # gone without a close frame
-    ws.socket.close()
+    url = "ws" + base.removeprefix("http") + f"/v1/stream?device_id=vanish-{k}"
+    with contextlib.suppress(OSError, ConnectionClosed), ws_connect(url, max_size=None) as ws:
+        ws.send(frame)
+        ws.socket.shutdown(socket.SHUT_RDWR)  # gone without a close frame
 
 
 def sessions(server: Server) -> float:
@@ -218,7 +228,7 @@ def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> No
         with ThreadPoolExecutor(30) as pool:
             extra["poses_watched"] = sum(pool.map(lambda _: watch_all(base, count), range(30)))
     elif name == "push":
-        body = push_body(20.0)
+        body = extra.pop("body")
         extra["push_mb"] = round(len(body) / 1e6, 1)
         r = httpx.post(f"{base}/v1/ingest/sensor-logger", content=body, timeout=120,
                        trust_env=False)  # fmt: skip
@@ -228,9 +238,10 @@ def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> No
         codes = []
         for k in range(4):
             url = "ws" + base.removeprefix("http") + f"/v1/stream?device_id=json-{k}"
-            with ws_connect(url, max_size=None) as ws:
+            with ws_connect(url, max_size=None) as ws, contextlib.suppress(ConnectionClosed):
                 ws.send(frame)
-                codes += [json.loads(m).get("code") for m in ws if "error" in m]
+                for message in ws:
+                    codes.append(json.loads(message).get("code"))
         extra["json_errors"] = sorted(set(codes))
     elif name == "vanish":
         still = np.tile([0.0, 0.0, 9.81, 0.0, 0.0, 0.0], (((MIB - 8) // 32), 1))
@@ -273,6 +284,25 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def run_scenario(
+    name: str, server: Server, redis: Redis, base: argparse.Namespace, npz: Path, n: int
+) -> dict:
+    extra: dict = {"body": push_body(20.0)} if name == "push" else {}  # built beforehand
+    # After the ramp and warm-up of run_step (3 s + N / 40, then --warmup), + 2 s.
+    start = 3.0 + DEVICES / 40 + base.warmup + 2.0
+    timer = threading.Timer(start, neighbour, (name, server, redis, extra))
+    log(f"{name}: {DEVICES} real-time devices, the neighbour {start} s in")
+    with StallProbe(server.base) as probe:
+        timer.start()
+        step = run_step(base, server, npz, n, DEVICES, Path(tempfile.gettempdir()), None)
+        timer.join()
+    stall = probe.max_ms
+    ok = passed(name, step.p99_ms, step.closed, stall, extra)
+    log(f"{name}: p99 {step.p99_ms:.1f} ms, stall {stall:.1f} ms, {extra}: "
+        f"{'PASS' if ok else 'FAIL'}")  # fmt: skip
+    return {"name": name, "step": asdict(step), "stall_ms": stall, "extra": extra, "passed": ok}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.neighbours", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
@@ -289,33 +319,27 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="ionet-neighbours-"))
     redis = Redis(work)
-    os.environ.update({"IONET_STATE_URL": redis.url, "IONET_STREAM_RATE": "0"})
+    os.environ["IONET_STATE_URL"] = redis.url
     try:
         kind, sources = load_sources(args.data)
         npz = work / "sources.npz"
         save_sources(sources, npz)
+        log(f"devices replay {kind} recordings")
         rows = []
-        with start_server(base, out) as server:
-            if {"poses", "watchers"} & set(names):
-                log(f"{LOG_DEVICE}: streaming an hour of poses")
-                fill_log(server.base)
-            for name in names:
-                extra: dict = {}
-                # After the ramp and warm-up of run_step (3 s + N / 40, then --warmup), + 2 s.
-                start = 3.0 + DEVICES / 40 + args.warmup + 2.0
-                timer = threading.Timer(start, neighbour, (name, server, redis, extra))
-                log(f"{name}: {DEVICES} real-time devices ({kind} data), neighbour at {start} s")
-                with StallProbe(server.base) as probe:
-                    timer.start()
-                    step = run_step(base, server, npz, len(sources), DEVICES, work, None)
-                    timer.join()
-                stall = probe.max_ms
-                ok = passed(name, step.p99_ms, step.closed, stall, extra)
-                log(f"{name}: p99 {step.p99_ms:.1f} ms, stall {stall:.1f} ms, {extra}: "
-                    f"{'PASS' if ok else 'FAIL'}")  # fmt: skip
-                rows.append({"name": name, "step": asdict(step), "stall_ms": stall,
-                             "extra": extra, "passed": ok})  # fmt: skip
-                wait_idle(server)
+        for group in (LOG_SCENARIOS, [n for n in SCENARIOS if n not in LOG_SCENARIOS]):
+            todo = [n for n in names if n in group]
+            if not todo:
+                continue
+            # The hour's log is streamed unthrottled (in seconds, not 40 minutes); every
+            # other scenario runs on the defaults.
+            os.environ["IONET_STREAM_RATE"] = "0" if group is LOG_SCENARIOS else "1.5"
+            with start_server(base, out) as server:
+                if group is LOG_SCENARIOS:
+                    log(f"{LOG_DEVICE}: streaming an hour of poses")
+                    fill_log(server.base)
+                for name in todo:
+                    rows.append(run_scenario(name, server, redis, base, npz, len(sources)))
+                    wait_idle(server)
         report = markdown(rows)
         (out / "results.md").write_text(report)
         (out / "results.json").write_text(json.dumps(rows, indent=2))

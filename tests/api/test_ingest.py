@@ -105,7 +105,7 @@ def rest_poses(server: Server, rows: np.ndarray) -> list[dict[str, Any]]:
 def poll_poses(server: Server, device: str, count: int) -> dict[str, Any]:
     deadline = time.monotonic() + 60
     while True:
-        r = server.get(f"/v1/devices/{device}/poses?limit=10000")
+        r = server.get(f"/v1/devices/{device}/poses?limit=2000")
         if r.status_code == 200 and len(r.json()["poses"]) >= count:
             return dict(r.json())
         assert time.monotonic() < deadline, f"{device}: {r.status_code} {r.text[:300]}"

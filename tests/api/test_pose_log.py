@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from array import array
 
 from ionet.api.sessions import pose_log
+from ionet.api.sessions.outbox import pose_dict
 from ionet.api.sessions.pose_log import LOG_POSES, PoseLog
 from ionet.core.tracker import Pose
 
@@ -61,3 +63,12 @@ def test_a_pose_costs_about_34_bytes() -> None:
     assert len(log.moving) == len(log)
     assert size / len(log) <= 34.0
     assert LOG_POSES == 36_000  # an hour at 10 Hz
+
+
+def test_a_page_as_json_is_the_text_json_dumps_writes() -> None:
+    log = PoseLog("s")
+    sent = poses(50)
+    log.extend(sent)
+    span = log.span(sent[9].t, 20)
+    assert log.json_of(span) == json.dumps([pose_dict(p) for p in sent[10:30]])
+    assert log.json_of(log.span(sent[-1].t, 20)) == "[]"

@@ -21,7 +21,7 @@ from ionet_client.stream import Initial
 from ionet_client.wire import Rows, rows_of
 
 DEFAULT_BACKOFF = Backoff(attempts=3)
-PAGE = 1000  # device poses per request (the server serves at most 10,000)
+PAGE = 1000  # device poses per request (the server serves at most 2,000)
 
 
 def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
@@ -106,7 +106,7 @@ class RestClient:
     ) -> DevicePoses:
         """A device's current session's poses (after `since`, a pose time [s]), whichever
         way it streams (`GET /v1/devices/{device_id}/poses`; scope `watch` or `rest`), all
-        of them, fetched `page` at a time (the server's pages hold at most 10,000)."""
+        of them, fetched `page` at a time (the server's pages hold at most 2,000)."""
         path = f"/v1/devices/{quote(device_id, safe='')}/poses"
         answer: DevicePoses = _poses(_answer(self._request("GET", path, params=_page(since, page))))
         while answer.get("next") is not None:

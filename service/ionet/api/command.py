@@ -117,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
         # The app answers oversized frames itself (frame_too_big, 1009); this hard cap only
         # keeps a runaway frame from being buffered whole.
         ws_max_size=2 * settings.max_frame_bytes,
+        # No permessage-deflate: inflating a client's big frame runs inside the socket's
+        # read callback, so 60 compressed 1 MiB frames arriving together held the event loop
+        # ~150 ms (benchmarks.neighbours, vanish); a pose message is ~150 bytes anyway.
+        ws_per_message_deflate=False,
         ssl_certfile=args.ssl_certfile,
         ssl_keyfile=args.ssl_keyfile,
     )

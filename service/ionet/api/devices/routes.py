@@ -8,24 +8,29 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 
 from fastapi import APIRouter, Depends, Request, WebSocket, WebSocketDisconnect
-from fastapi.responses import JSONResponse
+from fastapi.responses import Response
 
 from ionet.api.auth import Scope, authorized, require
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
-from ionet.api.sessions.outbox import Close, Outbox, pose_dict, pose_text
+from ionet.api.sessions.outbox import Close, Outbox, pose_text
 from ionet.api.sessions.pose_log import PoseLog
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})
-PAGE, MAX_PAGE = 1000, 10_000  # poses per GET by default, and at most
-WATCH_PAGE = 200  # poses a watcher's first fill takes from the log between socket writes
+# Poses per GET by default, and at most: a page is built in one go (~2.3 ms per 1000).
+PAGE, MAX_PAGE = 1000, 2000
+WATCH_PAGE = 200  # poses a watcher's first fill takes from the log at a time
+# A watcher's first fill yields the loop after this many sends: 30 watchers filling at once
+# then hold a loop turn ~15 ms, not an hour of poses each.
+SENDS_PER_TURN = 20
 
 
 def _limit(value: str | None) -> int:
@@ -54,35 +59,44 @@ def _since(value: str | None) -> float | None:
     responses=error_responses(*AUTH_CODES, Code.UNKNOWN_DEVICE, Code.BAD_PARAMETER),
     dependencies=[Depends(require(READ_POSES))],
 )
-async def poses(request: Request, device_id: str) -> JSONResponse:
+async def poses(request: Request, device_id: str) -> Response:
     service: Service = request.app.state.service
     since = _since(request.query_params.get("since"))
     limit = _limit(request.query_params.get("limit"))
     log = service.devices.logs.get(device_id)
     if log is None:
         raise ApiError(Code.UNKNOWN_DEVICE, f"no session of device {device_id!r} is known")
-    page, more = log.page(since, limit)
-    body = {
-        "device_id": device_id,
-        "session": log.session,
-        "poses": [pose_dict(p) for p in page],
-        "evicted": log.evicted,
-        "next": page[-1].t if more else None,  # `since` for the next page
-    }
-    return JSONResponse(body)
+    async with service.devices.reads:
+        span = log.span(since, limit)
+        more = span.stop < len(log)
+        head = {"device_id": device_id, "session": log.session, "evicted": log.evicted,
+                "next": log.columns[0][span.stop - 1] if more else None}  # fmt: skip
+        body = json.dumps(head)[:-1] + f', "poses": {log.json_of(span)}}}'
+        await asyncio.sleep(0)  # the gate held for this loop turn: one page per turn
+    return Response(body, media_type="application/json")
 
 
 async def _send(
-    ws: WebSocket, outbox: Outbox, log: PoseLog | None, since: float | None, until: float | None
+    ws: WebSocket,
+    outbox: Outbox,
+    log: PoseLog | None,
+    since: float | None,
+    until: float | None,
+    reads: asyncio.Semaphore,
 ) -> None:
     watching = await outbox.get()
     assert isinstance(watching, str)
     await ws.send_text(watching)
     more, after = log is not None, since
     while log is not None and more:  # the log first, as fast as the socket takes it
-        page, more = log.page(after, WATCH_PAGE, until)
-        for pose in page:
-            await ws.send_text(pose_text(pose))
+        async with reads:
+            page, more = log.page(after, WATCH_PAGE, until)
+            texts = [pose_text(p) for p in page]
+            await asyncio.sleep(0)  # one page built per loop turn, over every reader
+        for k, text in enumerate(texts, 1):
+            await ws.send_text(text)
+            if k % SENDS_PER_TURN == 0:
+                await asyncio.sleep(0)
         after = page[-1].t if page else after
     while True:
         item = await outbox.get()
@@ -108,7 +122,7 @@ async def watch(ws: WebSocket) -> None:
     except ApiError as err:
         return await refuse(ws, service.metrics, err)
     outbox, log, until = service.devices.watch(device)
-    sender = asyncio.create_task(_send(ws, outbox, log, since, until))
+    sender = asyncio.create_task(_send(ws, outbox, log, since, until, service.devices.reads))
     try:
         with contextlib.suppress(WebSocketDisconnect, OSError):
             while (await ws.receive())["type"] != "websocket.disconnect":

@@ -7,6 +7,8 @@ of poses) and so is the number of devices remembered; what falls off is counted.
 
 from __future__ import annotations
 
+import asyncio
+import json
 import time
 from array import array
 from bisect import bisect_right
@@ -65,27 +67,53 @@ class PoseLog:
     def last_t(self) -> float | None:
         return self.columns[0][-1] if len(self) else None
 
+    def span(self, after: float | None, limit: int, until: float | None = None) -> range:
+        """The indices of up to `limit` poses after device time `after` (from the first with
+        None) and up to `until` (to the last with None). Served in pages so that no reader
+        holds the event loop for an hour of poses at once."""
+        ts = self.columns[0]
+        start = 0 if after is None else bisect_right(ts, after)  # times only increase
+        end = len(self) if until is None else bisect_right(ts, until)
+        return range(start, min(start + limit, end))
+
     def page(
         self, after: float | None, limit: int, until: float | None = None
     ) -> tuple[list[Pose], bool]:
-        """Up to `limit` poses after device time `after` (from the first with None) and up to
-        `until` (to the last with None), and whether more follow within that span. Served in
-        pages so that no reader holds the event loop for an hour of poses at once."""
+        """The poses of `span`, and whether more follow up to `until`."""
         ts, xs, ys, psis = self.columns
-        start = 0 if after is None else bisect_right(ts, after)  # times only increase
+        span = self.span(after, limit, until)
         end = len(self) if until is None else bisect_right(ts, until)
-        stop = min(start + limit, end)
         poses = [
             Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]], self.moving[i] == 1)
-            for i in range(start, stop)
+            for i in span
         ]
-        return poses, stop < end
+        return poses, span.stop < end
+
+    def json_of(self, span: range) -> str:
+        """The poses of `span` as the JSON array of GET /v1/devices/{id}/poses: the text of
+        json.dumps([pose_dict(p) ...]) (floats repr'd alike), written straight from the
+        columns, a fraction of the cost."""
+        ts, xs, ys, psis = self.columns
+        names = [json.dumps(a) for a in self.attachments]
+        moving = ("false", "true")
+        return (
+            "["
+            + ", ".join(
+                f'{{"t": {ts[i]!r}, "x": {xs[i]!r}, "y": {ys[i]!r}, "psi": {psis[i]!r}, '
+                f'"attachment": {names[self.kinds[i]]}, "moving": {moving[self.moving[i]]}}}'
+                for i in span
+            )
+            + "]"
+        )
 
 
 class DevicePoses:
     def __init__(self) -> None:
         self.logs: OrderedDict[str, PoseLog] = OrderedDict()
         self.watchers: dict[str, set[Outbox]] = {}
+        # One page of the logs is built at a time, and the gate is held for a loop turn: 30
+        # readers of an hour's log take turns with the streams, page by page.
+        self.reads = asyncio.Semaphore(1)
 
     def attach(self, session: Session) -> None:
         """Make `session` its device's current one; its poses are logged and sent to watchers."""

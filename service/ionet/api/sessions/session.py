@@ -190,26 +190,28 @@ class Session:
             self.last_active = time.monotonic()
         self._check_seq(imu.seq)
         self.metrics.samples.inc(len(imu.t))
-        t, x = imu.t, imu.x
-        bad = out_of_range(t, x)
-        if bad is not None:
-            n = int(bad.sum())
-            self.metrics.samples_dropped.labels(reason=OUT_OF_RANGE).inc(n)
-            what = f"{n} sample(s) of seq {imu.seq} dropped: beyond {range_text()}"
-            self.report(ApiError(Code.OUT_OF_RANGE, what))
-            t, x = t[~bad], x[~bad]
         # The tracker is chunk-invariant, so slicing changes no pose; other devices' frames
-        # get the loop between slices, so a big frame holds it for one slice at a time.
-        for lo in range(0, len(t), SLICE):
+        # get the loop between slices, so a big frame holds it for one slice at a time (its
+        # range check too: 60 big frames arriving together were checked in one loop turn).
+        beyond = 0
+        for lo in range(0, len(imu.t), SLICE):
             if lo:
                 await asyncio.sleep(0)
             if self.outbox.closing or self.draining or self.gone.is_set():
                 break  # the rest is resent after `resume_t` or never wanted
-            jobs = self.tracker.push(t[lo : lo + SLICE], x[lo : lo + SLICE])
+            t, x = imu.t[lo : lo + SLICE], imu.x[lo : lo + SLICE]
+            if (bad := out_of_range(t, x)) is not None:
+                beyond += int(bad.sum())
+                t, x = t[~bad], x[~bad]
+            jobs = self.tracker.push(t, x)
             if jobs:
                 self._open += len(jobs)
                 self._settled.clear()
                 await self._submit(jobs)
+        if beyond:
+            self.metrics.samples_dropped.labels(reason=OUT_OF_RANGE).inc(beyond)
+            what = f"{beyond} sample(s) of seq {imu.seq} dropped: beyond {range_text()}"
+            self.report(ApiError(Code.OUT_OF_RANGE, what))
         drops = self.tracker.take_drops()
         for code, n, what in count_drops(self.metrics, drops):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
