@@ -11,15 +11,18 @@ json      four 1 MiB JSON frames
 vanish    60 clients that each send a 1 MiB binary frame and vanish
 restart   Redis restarted empty
 hang      Redis stopped (SIGSTOP) for 20 s
+backlog   a 10-minute walk pushed as 1 s Sensor Logger batches as fast as they are answered
 push      one 20 MB Sensor Logger push
 
 Bars (issue 21): the devices' p99 <= 100 ms and none closed; the event loop's longest stall
-<= 50 ms, seen as the slowest of /healthz probes sent every 20 ms (each needs the loop);
+<= 50 ms, seen as the slowest of /healthz probes sent every 20 ms (each needs the loop for
+a few turns, so it is an upper bound);
 vanish: the 60 slots free within 2 s of the last departure; restart and hang: checkpoints
-saved again within 5 s of Redis answering. The log's server runs with IONET_STREAM_RATE=0
-so that the 1-hour log is streamed in seconds (the devices are real time anyway); the other
-scenarios run on a second server with the defaults. Results: --out (results.md,
-results.json).
+saved again within 5 s of Redis answering; backlog: every batch answered 200 (or 503, then
+200 after its Retry-After) and every pose REST's on the same samples. The log's server runs
+with IONET_STREAM_RATE=0 so that the 1-hour log is streamed in seconds (the devices are real
+time anyway); the other scenarios run on a second server with the defaults. Results:
+--out (results.md, results.json).
 """
 
 from __future__ import annotations
@@ -60,11 +63,12 @@ from ionet_client import RestClient, connect_sync
 
 ROOT = Path(__file__).resolve().parents[1]
 # The push last: its session works off 20 MB of samples and then idles for minutes.
-SCENARIOS = ("poses", "watchers", "json", "vanish", "restart", "hang", "push")
+SCENARIOS = ("poses", "watchers", "json", "vanish", "restart", "hang", "backlog", "push")
 LOG_SCENARIOS = ["poses", "watchers"]  # on a server of their own, holding the hour's log
 DEVICES, P99_MS, STALL_MS = 20, 100.0, 50.0
 LOG_DEVICE, LOG_S = "hour-log", 3600.0
 HANG_S = 20.0
+BACKLOG_S = 600.0
 MIB = 1 << 20
 
 
@@ -181,20 +185,56 @@ def watch_all(base: str, count: int) -> int:
     return got
 
 
-def push_body(megabytes: float) -> bytes:
-    """A Sensor Logger push of about `megabytes` (accelerometer, gravity, gyroscope)."""
-    seconds = megabytes * 35.0  # ~29 KB of entries per second at 100 Hz
-    rows = rows_of(seconds, seed=6)
+def pushed_rows(seconds: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(times in ns since the epoch, wire rows with t = ns / 1e9) of a synthetic walk."""
+    rows = rows_of(seconds, seed)
     ns = 1_765_800_000 * 10**9 + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
+    return ns, np.column_stack([ns / 1e9, rows[:, 1:]])
+
+
+def payload_of(ns: np.ndarray, rows: np.ndarray) -> list[dict]:
+    """Sensor Logger entries (Android: total acceleration in m/s^2, gyroscope) of `rows`."""
     payload = []
     for k, name in ((1, "totalacceleration"), (4, "gyroscope")):
-        xyz = rows[:, k : k + 3]
-        for t, v in zip(ns, xyz.tolist(), strict=True):
-            payload.append(
-                {"name": name, "time": int(t), "values": dict(zip("xyz", v, strict=True))}
-            )
-    return json.dumps({"messageId": 1, "sessionId": "big", "deviceId": "pusher",
-                       "payload": payload}).encode()  # fmt: skip
+        for t, v in zip(ns.tolist(), rows[:, k : k + 3].tolist(), strict=True):
+            payload.append({"name": name, "time": t, "values": dict(zip("xyz", v, strict=True))})
+    return payload
+
+
+def push_body(megabytes: float) -> bytes:
+    """One Sensor Logger push of about `megabytes`."""
+    ns, rows = pushed_rows(megabytes * 35.0, seed=6)  # ~29 KB of entries per second
+    push = {"messageId": 1, "sessionId": "big", "deviceId": "pusher",
+            "payload": payload_of(ns, rows)}  # fmt: skip
+    return json.dumps(push).encode()
+
+
+def push_backlog(base: str, seconds: float, extra: dict) -> None:
+    """`seconds` of a walk pushed as 1 s batches as fast as they are answered (an app after a
+    dead spot), each 503 waited out as its Retry-After says; then every pose compared with
+    REST's on the same samples."""
+    ns, rows = pushed_rows(seconds, seed=7)
+    answers: dict[int, int] = {}
+    with httpx.Client(base_url=base, trust_env=False, timeout=60) as http:
+        for i, lo in enumerate(range(0, len(ns), 100)):
+            body = {"messageId": i, "sessionId": "backlog", "deviceId": "backlog",
+                    "payload": payload_of(ns[lo : lo + 100], rows[lo : lo + 100])}  # fmt: skip
+            while (r := http.post("/v1/ingest/sensor-logger", json=body)).status_code == 503:
+                answers[503] = answers.get(503, 0) + 1
+                time.sleep(float(r.headers["Retry-After"]))
+            answers[r.status_code] = answers.get(r.status_code, 0) + 1
+        extra["answers"] = answers
+        want = http.post("/v1/trajectory", json={"samples": rows.tolist()}).json()["poses"]
+    with RestClient(base) as rest:
+        extra["caught_up_s"] = round(
+            until(lambda: len(rest.device_poses("backlog")["poses"]) >= len(want), 300.0), 1
+        )
+        got = rest.device_poses("backlog")["poses"]
+    g = np.array([[p["t"], p["x"], p["y"], p["psi"]] for p in got])
+    w = np.array([[p["t"], p["x"], p["y"], p["psi"]] for p in want])
+    same = g.shape == w.shape and bool(np.array_equal(g[:, 0], w[:, 0]))
+    extra["poses"] = f"{len(got)}/{len(want)}"
+    extra["max_diff_vs_rest"] = float(np.abs(g - w).max()) if same else float("inf")
 
 
 def json_frame_of(nbytes: int) -> str:
@@ -227,6 +267,8 @@ def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> No
         count = read_poses(base)
         with ThreadPoolExecutor(30) as pool:
             extra["poses_watched"] = sum(pool.map(lambda _: watch_all(base, count), range(30)))
+    elif name == "backlog":
+        push_backlog(base, BACKLOG_S, extra)
     elif name == "push":
         body = extra.pop("body")
         extra["push_mb"] = round(len(body) / 1e6, 1)
@@ -269,6 +311,8 @@ def passed(name: str, p99: float, closed: int, stall: float, extra: dict) -> boo
         ok = ok and extra["slots_free_s"] <= 2.0
     if name in ("restart", "hang"):
         ok = ok and extra["checkpoints_again_s"] <= 5.0
+    if name == "backlog":
+        ok = ok and set(extra["answers"]) <= {200, 503} and extra["max_diff_vs_rest"] <= 1e-5
     return ok
 
 
