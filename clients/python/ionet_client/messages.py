@@ -17,6 +17,9 @@ class Ready(TypedDict):
     models: list[ModelInfo]
     # Streams the server admits at once (beyond it a stream is refused with `overloaded`).
     capacity: NotRequired[int]
+    # "down" while the server cannot save checkpoints (its Redis is slow or away): the stream
+    # runs, but a reconnect may not resume it until it is "up" again.
+    state_store: NotRequired[Literal["up", "down"]]
     # With `"resume": true` in the hello: whether a checkpoint was restored, and the device
     # time of the last sample it covers (resend the samples after it).
     resumed: NotRequired[bool]
