@@ -118,6 +118,16 @@ def test_serve_with_a_model_folder_without_manifest(tmp_path: Path) -> None:
     assert_one_line_error(done, str(tmp_path), "manifest.json")
 
 
+def test_serve_on_a_port_in_use_says_so_before_loading() -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = str(taken.getsockname()[1])
+        done = ionet("serve", "--port", port)
+    line = assert_one_line_error(done, port, "in use", "--port")
+    assert line.startswith("ionet serve: error:")  # alone: no uvicorn lines, no models loaded
+
+
 def test_version() -> None:
     done = ionet("--version")
     assert done.returncode == 0 and done.stdout.strip() == f"ionet {__version__}"

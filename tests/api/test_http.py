@@ -9,6 +9,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import httpx
 import pytest
 from test_stream_errors import closing
 
@@ -43,6 +44,18 @@ METRICS = {
 def test_health_and_readiness(server: Server) -> None:
     assert server.get("/healthz").json() == {"status": "ok"}
     assert server.get("/readyz").json() == {"status": "ready", "state_store": "up"}
+
+
+def test_metrics_include_the_process_and_python_collectors(server: Server) -> None:
+    names = {name for name, _ in server.metrics()}
+    assert {"process_cpu_seconds_total", "process_resident_memory_bytes", "python_info"} <= names
+    assert any(n.startswith("python_gc_") for n in names)
+
+
+def test_without_cors_origins_a_preflight_is_refused(server: Server) -> None:
+    asked = {"Origin": "https://app.example", "Access-Control-Request-Method": "POST"}
+    r = httpx.options(f"{server.http}/v1/trajectory", headers=asked, trust_env=False)
+    assert r.status_code == 405 and "access-control-allow-origin" not in r.headers
 
 
 def test_models_is_the_shipped_manifest(server: Server) -> None:

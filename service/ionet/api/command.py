@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import copy
+import errno
 import ipaddress
+import socket
 import sys
 from pathlib import Path
 
@@ -40,6 +42,28 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:  # a host name: it may resolve to any interface
         return False
+
+
+def check_port(host: str, port: int) -> None:
+    """Bind the address once before the models load (seconds), so that a port in use fails
+    at once, in one line, with what to do."""
+    if port == 0:
+        return
+    try:
+        family, _, _, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    except socket.gaierror as err:
+        raise CommandError(f"--host {host}: {err.strerror}; give an address here") from None
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            probe.bind(address)
+        except OSError as err:
+            if err.errno == errno.EADDRINUSE:
+                raise CommandError(
+                    f"port {port} on {host} is in use (another ionet serve?): stop that, or "
+                    "pass --port N (--port 0 takes any free one)"
+                ) from None
+            raise CommandError(f"cannot serve on {host}:{port}: {err.strerror}") from None
 
 
 def exposure_warning(settings: Settings) -> str | None:
@@ -90,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             f"IONET_{'_'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in err.errors()
         )
         raise CommandError(f"invalid setting: {problems} (see docs/operations.md)") from None
+    check_port(settings.host, settings.port)
     if (warning := exposure_warning(settings)) is not None:
         print(warning, file=sys.stderr)
     # Nothing leaves the process: onnxruntime's telemetry events are off (where it has them).

@@ -9,6 +9,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from prometheus_client import (
+    GC_COLLECTOR,
+    PLATFORM_COLLECTOR,
+    PROCESS_COLLECTOR,
     CollectorRegistry,
     Counter,
     Gauge,
@@ -34,6 +37,10 @@ class Metrics:
     def __init__(self) -> None:
         self.registry = CollectorRegistry()
         r = self.registry
+        # What an operator expects of any process: process_* (CPU, memory, open files),
+        # python_info and python_gc_* (prometheus-client's own collectors).
+        for collector in (PROCESS_COLLECTOR, PLATFORM_COLLECTOR, GC_COLLECTOR):
+            r.register(collector)
         self.pose_latency = Histogram(
             "ionet_pose_latency_seconds",
             "Stride complete (samples received) to pose sent",

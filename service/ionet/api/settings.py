@@ -75,6 +75,9 @@ class Settings(BaseSettings):
     # Browser origins allowed to open streams, comma-separated (a page's own origin always
     # is); empty: the Origin header is not checked.
     allowed_origins: str = ""
+    # Web origins whose pages may call the HTTP endpoints (CORS), comma-separated, or "*";
+    # empty: no CORS headers (a page on another origin cannot read the answers).
+    cors_origins: str = ""
     # Keep-alive: a ping every this many seconds; a peer that is read from and sends nothing
     # for the timeout after one is closed (1011). See api/stream/socket.py.
     ws_ping_interval_s: float = Field(default=20.0, gt=0.0)
@@ -104,6 +107,10 @@ class Settings(BaseSettings):
         if self.max_sessions is not None:
             return self.max_sessions
         return max(1, int(self.sessions_per_core * usable_cpus()))
+
+    @property
+    def cors(self) -> list[str]:
+        return [o.strip().rstrip("/") for o in self.cors_origins.split(",") if o.strip()]
 
     @property
     def origins(self) -> frozenset[str]:
