@@ -99,7 +99,7 @@ def test_export_of_a_missing_run(tmp_path: Path) -> None:
     out.mkdir()
     (out / "kept.onnx").write_bytes(b"x")
     done = ionet("export", "--model", "/nonexistent", "--out", str(out))
-    assert_one_line_error(done, "/nonexistent" if "torch" not in done.stderr else "ionet[train]")
+    assert_one_line_error(done, "/nonexistent" if "torch" not in done.stderr else "'.[train]'")
     assert (out / "kept.onnx").exists()  # nothing was deleted before the check
 
 

@@ -67,5 +67,6 @@ def test_training_commands_without_torch_name_the_extra() -> None:
         out = run_blocked(f"import sys\nfrom ionet.cli import main\nsys.exit(main({argv[1:]!r}))")
         assert out.returncode == 1, (command, out.stderr)
         assert out.stderr.strip().splitlines() == [
-            f"ionet {argv[1]}: error: needs the train extra: pip install 'ionet[train]'"
+            f"ionet {argv[1]}: error: needs the train extra: "
+            "pip install -e '.[train]' in the ionet checkout"
         ]

@@ -14,7 +14,8 @@ class CommandError(Exception):
 
 
 # What a training command says where torch is not installed.
-NEEDS_TRAIN_EXTRA = "needs the train extra: pip install 'ionet[train]'"
+# ionet is installed from a checkout (it is on no package index), torch at the pinned CPU wheel.
+NEEDS_TRAIN_EXTRA = "needs the train extra: pip install -e '.[train]' in the ionet checkout"
 
 
 def read_recordings(path: Path) -> list[Recording]:
