@@ -8,8 +8,9 @@ import os
 import re
 import sys
 import time
+from collections.abc import AsyncIterable, AsyncIterator, Mapping
 from pathlib import Path
-from typing import TextIO, cast
+from typing import Any, TextIO, cast
 from urllib.parse import urlsplit
 
 import numpy as np
@@ -24,6 +25,8 @@ except ModuleNotFoundError as err:  # the client is a distribution of its own
     raise CommandError(
         "ionet replay needs the Python client: pip install ./clients/python (ionet-client)"
     ) from err
+
+PROGRESS_S = 2.0  # seconds between progress lines
 
 
 def ws_url(text: str) -> str:
@@ -106,8 +109,14 @@ async def replay(
     client = await connect(
         url, device or device_id(name), attachment=attachment, binary=binary, token=token
     )
+    duration = float(samples[-1, 0] - samples[0, 0])
+    if not realtime:
+        print(f"{name}: {duration:.0f} s of samples, sent as fast as the service takes them; it "
+              "works a stream at its fair share (1.5x real time after a 5 s burst, by "
+              "default), so this can take up to two thirds of that", file=sys.stderr)  # fmt: skip
     async with client:
-        reader = asyncio.create_task(write_poses(client, out, name, prefix=f"{name},"))
+        messages = with_progress(client, name, duration)
+        reader = asyncio.create_task(write_poses(messages, out, name, prefix=f"{name},"))
         start, t0 = time.monotonic(), float(samples[0, 0])
         for lo in range(0, len(samples), frame):
             chunk = samples[lo : lo + frame]
@@ -117,6 +126,24 @@ async def replay(
         await client.end()
         end = await reader
     return cast(End | None, end)
+
+
+async def with_progress(
+    messages: AsyncIterable[Mapping[str, Any]], name: str, duration_s: float
+) -> AsyncIterator[Mapping[str, Any]]:
+    """`messages`, with a progress line on stderr every PROGRESS_S: poses so far, how much of
+    the recording they cover, and their rate."""
+    count, first, started = 0, None, time.monotonic()
+    shown = started
+    async for msg in messages:
+        if msg["type"] == "pose":
+            count += 1
+            first = msg["t"] if first is None else first
+            if (now := time.monotonic()) - shown >= PROGRESS_S:
+                shown = now
+                print(f"{name}: {count} poses, {msg['t'] - first:.0f} of {duration_s:.0f} s, "
+                      f"{count / (now - started):.0f} poses/s", file=sys.stderr)  # fmt: skip
+        yield msg
 
 
 def _hint(err: StreamRefused) -> str:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import Server, walk
+from conftest import Server, serve, walk
 from server_process import ROOT, child_env
 
 
@@ -36,3 +36,23 @@ def test_replay_writes_the_rest_poses(server: Server, tmp_path: Path, binary: bo
         {k: p[k] for k in "txy"} for p in rest
     ]
     assert [r["moving"] for r in got] == ["1" if p["moving"] else "0" for p in rest]
+
+
+def test_a_paced_replay_shows_its_progress(tmp_path: Path) -> None:
+    """On the default stream rate (1.5x real time after a 5 s burst) a 20 s walk takes ~10 s:
+    a note says why up front, and progress lines come every 2 s."""
+    rows = walk("handheld", 20.0, seed=9)
+    data = tmp_path / "walk.csv"
+    np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
+    with serve(tmp_path / "ionet.log", env={"IONET_STREAM_RATE": "1.5"}) as srv:
+        cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", srv.ws, "--data", str(data),
+               "--out", str(tmp_path / "poses.csv")]  # fmt: skip
+        done = subprocess.run(
+            cmd, cwd=ROOT, capture_output=True, text=True, timeout=120, env=child_env()
+        )
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.splitlines()
+    assert "fair share" in lines[0] and "1.5x real time" in lines[0]
+    progress = [line for line in lines if " of 20 s, " in line]
+    assert progress, done.stderr
+    assert lines[-1] == "user/walk: 200 poses, 0 dropped"
