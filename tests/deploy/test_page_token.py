@@ -51,11 +51,12 @@ async def drive(devtools: str, base: str, tok: str, csv: Path) -> dict:
         await dt.wait_for("!document.getElementById('start').disabled", 10)
 
         await click_start(dt, "csv")
-        await dt.wait_for(f"{STATUS}.startsWith('closed')", 30, LOG)
+        # Deadlines against a hang, not timings: a loaded 2-core box once needed over 30 s.
+        await dt.wait_for(f"{STATUS}.startsWith('closed')", 120, LOG)
         out["streamed"] = {"status": await dt.js(STATUS), "poses": await dt.js("state.poses")}
 
         await click_start(dt, "watch")
-        await dt.wait_for(f"state.poses.length >= {len(out['streamed']['poses'])}", 20, LOG)
+        await dt.wait_for(f"state.poses.length >= {len(out['streamed']['poses'])}", 60, LOG)
         out["watched"] = await dt.js("state.poses")
         await dt.js("document.getElementById('stop').click()")
         await dt.wait_for("!state.running", 10, LOG)
@@ -63,7 +64,7 @@ async def drive(devtools: str, base: str, tok: str, csv: Path) -> dict:
         await dt.js("document.getElementById('token').value = ''")
         for source in ("csv", "watch"):
             await click_start(dt, source)
-            await dt.wait_for(f"{STATUS}.startsWith('closed')", 20, LOG)
+            await dt.wait_for(f"{STATUS}.startsWith('closed')", 60, LOG)
             out[f"{source}_without_token"] = await dt.js(STATUS)
         out["log"] = await dt.js(LOG)
         return out
