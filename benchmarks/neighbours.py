@@ -53,7 +53,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect as ws_connect
 
 from benchmarks.data import load_sources, save_sources
-from benchmarks.progress import log
+from benchmarks.progress import log, publish
 from benchmarks.server import Server, free_port, start_server, wait_idle
 from benchmarks.step import run_step
 from benchmarks.stream_load import parse_args
@@ -384,12 +384,7 @@ def main(argv: list[str] | None = None) -> int:
                 for name in todo:
                     rows.append(run_scenario(name, server, redis, base, npz, len(sources)))
                     wait_idle(server)
-        report = markdown(rows)
-        (out / "results.md").write_text(report)
-        (out / "results.json").write_text(json.dumps(rows, indent=2))
-        print(report)
-        log(f"results in {out}")
-        return 0 if all(r["passed"] for r in rows) else 1
+        return publish(out, rows, markdown(rows))
     finally:
         redis.stop()
         shutil.rmtree(work, ignore_errors=True)

@@ -17,7 +17,6 @@ generator runs on the same machine. Results: --out (results.md, results.json).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 import tempfile
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.data import load_sources, save_sources
-from benchmarks.progress import log
+from benchmarks.progress import log, publish
 from benchmarks.server import start_server, wait_idle
 from benchmarks.step import Step, run_step
 from benchmarks.stream_load import parse_args
@@ -138,12 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                 log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
                 rows.append({"name": name, "step": asdict(step), "rss_after_mb": rss_after,
                              "passed": passed})  # fmt: skip
-        report = markdown(rows)
-        (out / "results.md").write_text(report)
-        (out / "results.json").write_text(json.dumps(rows, indent=2))
-        print(report)
-        log(f"results in {out}")
-        return 0 if all(r["passed"] for r in rows) else 1
+        return publish(out, rows, markdown(rows))
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
