@@ -66,8 +66,7 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         session.fail(ApiError(Code.FRAME_TOO_BIG, f"{len(data)} bytes over {s.max_frame_bytes}"))
         return
     size = len((text or "").encode()) if data is None else 0
-    if size > min(s.max_json_frame_bytes, s.max_frame_bytes):
-        limit = min(s.max_json_frame_bytes, s.max_frame_bytes)
+    if size > (limit := min(s.max_json_frame_bytes, s.max_frame_bytes)):
         what = f"a JSON message of {size} bytes over {limit}; send samples in binary frames"
         session.fail(ApiError(Code.FRAME_TOO_BIG, f"{what} (up to {s.max_frame_bytes} bytes)"))
         return
