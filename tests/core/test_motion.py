@@ -17,10 +17,10 @@ from ionet.core.split import select
 from ionet.core.synthetic import synthesize
 
 
-def rest(n: int, up: tuple[float, float, float], seed: int = 0) -> np.ndarray:
+def rest(n: int, up: tuple[float, float, float], seed: int = 0, noise: float = 0.02) -> np.ndarray:
     rng = np.random.default_rng(seed)
     u = np.asarray(up) / np.linalg.norm(up)
-    acc = GRAVITY * u + rng.normal(scale=0.02, size=(n, 3))
+    acc = GRAVITY * u + rng.normal(scale=noise, size=(n, 3))
     gyro = 0.01 + rng.normal(scale=3e-3, size=(n, 3))
     return np.hstack([acc, gyro])
 
@@ -28,7 +28,9 @@ def rest(n: int, up: tuple[float, float, float], seed: int = 0) -> np.ndarray:
 def strides(x: np.ndarray, det: MotionDetector, stride: int = 10) -> list[bool]:
     span = det.params.span
     det.restart()
-    return [det.update(x[max(e + 1 - span, 0) : e + 1]) for e in range(stride, len(x), stride)]
+    return [
+        det.update(x[max(e + 1 - span, 0) : e + 1], stride) for e in range(stride, len(x), stride)
+    ]
 
 
 def test_a_phone_at_rest_is_still_from_its_first_stride_in_any_attitude() -> None:
@@ -49,7 +51,7 @@ def test_a_walk_moves_and_a_stop_is_seen_within_half_a_second() -> None:
     assert not any(moving[stop + 5 :])  # still from at most 0.5 s after the stop
     det = MotionDetector()
     strides(x[-500:], det)
-    assert det.still and det.update(walk.imu[400:430]) is True  # the first loud stride ends it
+    assert det.still and det.update(walk.imu[400:430], 10) is True  # the first loud stride ends it
 
 
 def test_a_smooth_turn_is_not_rest() -> None:
@@ -64,7 +66,7 @@ def test_a_tremor_between_the_thresholds_neither_ends_nor_starts_a_rest() -> Non
     assert det.still
     shaky = rest(300, (0, 0, 1), seed=2)
     shaky[:, 3:6] += np.random.default_rng(3).normal(scale=0.036, size=(300, 3))  # ~0.06 rad/s
-    assert not any(det.update(shaky[e - 30 : e]) for e in range(30, 300, 10))
+    assert not any(det.update(shaky[e - 30 : e], 10) for e in range(30, 300, 10))
     assert all(strides(shaky, MotionDetector(quiet=0)))  # too loud to start one
 
 
@@ -76,14 +78,21 @@ def test_state_round_trip() -> None:
 
 def test_no_real_walking_stride_is_taken_as_still(data_root: Path) -> None:
     """Over the train and val recordings (the thresholds were chosen there), no stride moving
-    over 0.3 m/s by the ground truth is held still; a share of the standing ones are."""
-    held_moving = held_still = n_still = 0
+    over 0.3 m/s by the ground truth is held still or taken back by a stop; a share of the
+    standing ones are."""
+    held_moving = held_still = n_still = n_back = 0
     recs = find_recordings(data_root)
     for rec in select(recs, "train") + select(recs, "val"):
         for seg in resample_recording_segments(rec):
             assert seg.gt is not None
-            moving = np.array(strides(seg.imu, MotionDetector()))
+            det = MotionDetector()
+            det.restart()
             ends = np.arange(10, len(seg.t), 10)
+            moving = np.ones(len(ends), dtype=bool)
+            for k, e in enumerate(ends):
+                moving[k] = det.update(seg.imu[max(e - 29, 0) : e + 1], 10)
+                moving[k - det.settled : k] = False  # the strides a stop takes back
+                n_back += det.settled
             p0, ok0 = positions_at(seg.gt, seg.t[np.maximum(ends - 50, 0)])
             p1, ok1 = positions_at(seg.gt, seg.t[ends])
             speed = np.linalg.norm(p1 - p0, axis=1) / 0.5
@@ -92,4 +101,20 @@ def test_no_real_walking_stride_is_taken_as_still(data_root: Path) -> None:
             n_still += int(np.sum(ok & (speed < 0.05)))
             held_still += int(np.sum(ok & (speed < 0.05) & ~moving))
     assert held_moving == 0
-    assert n_still and held_still > 0.1 * n_still
+    assert n_still and held_still > 0.1 * n_still and n_back > 50
+
+
+def test_a_stop_takes_back_the_strides_its_tests_found_quiet() -> None:
+    walk = synthesize("handheld", duration_s=20.0, seed=1)
+    # A rest quiet but not hushed (acc spread ~0.07 m/s^2): seen after two quiet strides.
+    x = np.vstack([walk.imu, rest(1000, tuple(walk.imu[-50:, :3].mean(axis=0)), noise=0.04)])
+    det = MotionDetector()
+    det.restart()
+    for e in range(10, len(x), 10):
+        moving = det.update(x[max(e - 29, 0) : e + 1], 10)
+        if e > len(walk.imu) and not moving:  # the walk itself pauses too: its rest first
+            break
+    assert e > len(walk.imu) and 1 <= det.settled <= det.params.max_settle(10)
+    first = e - 10 * (det.settled + 1) + 1  # the first sample of the first stride taken back
+    assert first >= len(walk.imu)  # no walking sample in it
+    assert det.update(x[e - 19 : e + 11], 10) is False and det.settled == 0  # once per stop

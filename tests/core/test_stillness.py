@@ -41,7 +41,7 @@ def test_rest_samples_lie_at_the_attitude_and_read_still() -> None:
     np.testing.assert_allclose(x[:, 3:].mean(axis=0), still.bias, atol=1e-3)
     det = MotionDetector()
     det.restart()
-    assert not any(det.update(x[e - 30 : e]) for e in range(30, 2000, 10))
+    assert not any(det.update(x[e - 30 : e], 10) for e in range(30, 2000, 10))
 
 
 def test_pooled_weights_by_samples_and_noise_only_has_no_bias() -> None:

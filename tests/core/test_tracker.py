@@ -243,12 +243,13 @@ def test_window_and_stride_come_from_the_served_models() -> None:
         Tracker(registry)
 
 
-def rest(seconds: float, up: tuple[float, ...], seed: int = 0) -> np.ndarray:
-    """A phone lying still: gravity along `up`, a gyro bias and sensor-like noise [n, 6]."""
+def rest(seconds: float, up: tuple[float, ...], seed: int = 0, noise: float = 0.02) -> np.ndarray:
+    """A phone lying still: gravity along `up`, a gyro bias and sensor-like noise [n, 6]
+    (`noise` 0.04: quiet but not hushed, core.motion)."""
     rng = np.random.default_rng(seed)
     n = int(seconds * 100)
     u = np.asarray(up) / np.linalg.norm(up)
-    acc = 9.81 * u + rng.normal(scale=0.05, size=3) + rng.normal(scale=0.02, size=(n, 3))
+    acc = 9.81 * u + rng.normal(scale=0.05, size=3) + rng.normal(scale=noise, size=(n, 3))
     gyro = rng.normal(scale=0.01, size=3) + rng.normal(scale=3e-3, size=(n, 3))
     return np.hstack([acc, gyro])
 
@@ -267,13 +268,23 @@ def test_a_phone_at_rest_stays_put_in_every_attachment(registry: ModelRegistry, 
             assert {p.attachment for p in result.poses} == {registry.attachments[0]}
 
 
-def test_a_rest_holds_the_pose_and_the_attachment_bit_for_bit_streamed(
-    registry: ModelRegistry, walk: Recording
-) -> None:
+def with_rest(
+    walk: Recording, cut: int, up: tuple[float, ...] | None = None, noise: float = 0.02
+) -> tuple[np.ndarray, np.ndarray]:
+    """The times and samples of the walk with a 20 s rest at `cut`, at the walk's attitude
+    there by default."""
     x = walk.imu
+    up = up or tuple(x[cut - 50 : cut, :3].mean(axis=0))
+    x = np.vstack([x[:cut], rest(20.0, up, noise=noise), x[cut:]])
+    return np.arange(len(x)) / 100.0, x
+
+
+@pytest.mark.parametrize("noise", [0.02, 0.04])
+def test_a_rest_holds_the_pose_and_the_attachment_bit_for_bit_streamed(
+    registry: ModelRegistry, walk: Recording, noise: float
+) -> None:
     cut = 1500
-    x = np.vstack([x[:cut], rest(20.0, tuple(x[cut - 50 : cut, :3].mean(axis=0))), x[cut:]])
-    t = np.arange(len(x)) / 100.0
+    t, x = with_rest(walk, cut, noise=noise)
     batch = track(registry, t, x, "auto")
     streamed = stream(Tracker(registry, "auto"), t, x, chunk_sizes(len(t), 2))
     assert streamed == batch.poses
@@ -295,3 +306,52 @@ def test_the_motion_state_resumes_mid_rest(registry: ModelRegistry) -> None:
     part2 = stream(resumed, t[503:], x[503:], [len(t) - 503])
     assert part1 + part2 == whole
     assert resumed.motion is not None and resumed.motion.still
+
+
+def test_a_stop_takes_back_the_length_of_the_strides_its_tests_found_quiet(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    t, x = with_rest(walk, 1500, noise=0.04)  # seen after two quiet strides, not at once
+    tracker = Tracker(registry, "handheld")
+    jobs = tracker.push(t, x)
+    poses = tracker.complete(jobs, run_jobs(registry, jobs))
+    k = next(i for i, j in enumerate(jobs) if j.settled and j.t > 15.0)
+    n = jobs[k].settled
+    assert not poses[k].moving and all(p.moving for p in poses[k - n : k])
+    back = poses[k - n - 1]
+    assert (poses[k].x, poses[k].y, poses[k].psi) == (back.x, back.y, back.psi)
+    assert np.hypot(poses[k - 1].x - poses[k].x, poses[k - 1].y - poses[k].y) > 0.01
+
+
+def test_after_a_rest_the_model_sees_the_walk_of_before_unless_the_phone_was_put_down(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    cut = 1500
+    for up, spliced in ((None, True), ((0.0, 0.0, 1.0), False)):  # held as before; put flat
+        t, x = with_rest(walk, cut, up)
+        jobs = Tracker(registry, "handheld").push(t, x)
+        ends = np.rint(np.array([j.t for j in jobs]) * 100).astype(int)
+        go = next(i for i, j in enumerate(jobs) if i and j.moving and not jobs[i - 1].moving
+                  and j.t > cut / 100 + 10)  # fmt: skip
+        raw = [x[e - 199 : e + 1].astype(np.float32) for e in ends[go : go + 25]]
+        seen = [j.window for j in jobs[go : go + 25]]
+        assert np.array_equal(seen[20], raw[20])  # the rest has left the window
+        if not spliced:
+            assert all(np.array_equal(a, b) for a, b in zip(seen, raw, strict=True))
+            continue
+        assert np.array_equal(seen[0][-10:], raw[0][-10:])  # the new stride's own samples
+        walked = [x[g - 190 : g].astype(np.float32) for g in range(cut, cut + 41)]
+        assert any(np.array_equal(seen[0][:-10], w) for w in walked)  # the walk before the stop
+
+
+def test_the_gait_after_a_rest_resumes_mid_set_off(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    t, x = with_rest(walk, 1500)
+    whole = stream(Tracker(registry), t, x, [len(t)])
+    go = 1500 + 2000 + 50  # 0.5 s after the rest
+    first = Tracker(registry)
+    part1 = stream(first, t[:go], x[:go], [go])
+    assert first.gait.resumed  # mid splice
+    resumed = Tracker.from_state(json.loads(json.dumps(first.state_dict())), registry)
+    assert part1 + stream(resumed, t[go:], x[go:], [len(t) - go]) == whole

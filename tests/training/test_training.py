@@ -91,7 +91,7 @@ def test_rest_windows_stop_or_set_off_at_the_devices_own_rest(track) -> None:
         if n >= 10:  # the stride wholly at rest: no motion, and it reads as rest
             assert (lab == 0).all()
             det.restart()
-            assert not det.update(w[-10:])
+            assert not det.update(w[-10:], 10)
         else:  # stopped within the stride: its walked share
             np.testing.assert_allclose(lab, orig * (10 - n) / 10)
         assert np.linalg.norm(w[-5:, :3].mean(axis=0)) == pytest.approx(9.8, abs=0.3)

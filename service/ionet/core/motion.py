@@ -47,6 +47,10 @@ class MotionParams:
     acc_hush: float = 0.05  # m/s^2: under it (and gyro_hush) still at once
     gyro_hush: float = 0.03  # rad/s
 
+    def max_settle(self, stride: int) -> int:
+        """The most strides a stop can take back (see MotionDetector.settled)."""
+        return (max(self.span, self.hush_span) + (self.enter - 1) * stride) // stride - 1
+
     def quiet(self, recent: np.ndarray) -> bool:
         """The quiet test: grid samples [n, 6] with little shaking, no tremor and no turn."""
         acc, gyro, rate = quietness(recent)
@@ -71,27 +75,39 @@ class MotionDetector:
     quiet: int = 0  # consecutive quiet strides while moving (see restart)
     run: int = 0  # strides since the phone became still (0 while moving)
     still_strides: int = 0  # strides held still so far
+    calm: int = 0  # trailing grid samples that passed the quiet or hushed test, while moving
+    settled: int = 0  # strides before this one that a stop just seen takes back (else 0)
 
     def restart(self) -> None:
         """A new segment (a stream's start, a gap): no state to keep, so its first quiet stride
         is enough; a phone put down before the stream starts is still from its first pose."""
         self.still, self.quiet, self.run = False, self.params.enter - 1, 0
 
-    def update(self, recent: np.ndarray) -> bool:
+    def update(self, recent: np.ndarray, stride: int) -> bool:
         """Whether the phone moves in the stride whose window ends with `recent`: its last
-        `span` grid samples, or as many as its segment has (at least a stride's)."""
+        `span` grid samples, or as many as its segment has (at least a stride's), `stride`
+        of them new. Where this stride ends a walk, `settled` says how many strides before
+        it lie wholly in samples that passed the tests: they were still too, and the tracker
+        takes their length back (the detector needs two strides to be sure; the samples were
+        quiet all along)."""
         p = self.params
+        self.settled = 0
         # The loud and hushed tests look at the last samples only, so the walk before a stop
         # does not end the rest the hushed test began.
         h_acc, h_gyro, h_rate = quietness(recent[-p.hush_span :])
         if self.still:
             if h_acc > p.acc_loud or h_gyro > p.gyro_loud or h_rate > p.max_rate:
                 self.still, self.quiet = False, 0
-        elif h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate:
-            self.still = True
         else:
-            self.quiet = self.quiet + 1 if p.quiet(recent) else 0
-            self.still = self.quiet >= p.enter
+            hushed = h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate
+            quiet = p.quiet(recent)
+            self.quiet = self.quiet + 1 if quiet else 0
+            # The samples each passing test covers, joined to the previous stride's.
+            tested = len(recent) if quiet else min(p.hush_span, len(recent)) if hushed else 0
+            self.calm = max(tested, self.calm + stride) if tested and self.calm else tested
+            self.still = hushed or self.quiet >= p.enter
+            if self.still:
+                self.settled, self.calm = max(self.calm // stride - 1, 0), 0
         self.run = self.run + 1 if self.still else 0
         self.still_strides += self.still
         return not self.still

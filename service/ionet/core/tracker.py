@@ -25,6 +25,7 @@ import numpy as np
 from ionet.core.attachment import AttachmentDetector
 from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
+from ionet.core.gait import GaitSplice
 from ionet.core.integrate import Integrator
 from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
@@ -61,6 +62,7 @@ class WindowJob:
     attachment: str
     model: str
     moving: bool = True  # False: held still, the model's output is not used
+    settled: int = 0  # a stop just seen: strides before it that were still too (core.motion)
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,10 @@ class Tracker:
         self.bias = GyroBias(registry.bias_params)
         params = registry.motion_params
         self.motion = MotionDetector(params) if params is not None else None
+        # Poses (x, y, psi) after the last strides, as far back as a stop can take them.
+        self._trail: list[tuple[float, float, float]] = []
+        self._trail_len = params.max_settle(self.stride) + 1 if params is not None else 0
+        self.gait = GaitSplice(self.window, self.stride)
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
         # The segment's recent grid samples (at least its last window - 1): rows :_held of _buf.
@@ -183,6 +189,7 @@ class Tracker:
                 self._segment, self._count, self._held = chunk.segment, 0, 0
                 if self.motion is not None:
                     self.motion.restart()
+                self.gait.restart()
             if self._phase is None and len(chunk.t):
                 # From the stream's first grid sample, which no chunking moves (the first
                 # chunk with a window does move: that made streams differ from REST).
@@ -214,21 +221,39 @@ class Tracker:
         """The segment's last window - 1 grid samples (fewer at its start)."""
         return self._buf[max(self._held - (self.window - 1), 0) : self._held]
 
-    def _motion(self, raw: np.ndarray, ends: range) -> tuple[list[bool], list[list[float]]]:
-        """Per window [K, window, 6] ending at segment indices `ends`: whether the phone moves,
-        and the gyro bias as of its stride (still strides update it first)."""
+    def _motion(
+        self, raw: np.ndarray, ends: range
+    ) -> tuple[np.ndarray, list[bool], list[int], list[list[float]]]:
+        """Per window [K, window, 6] ending at segment indices `ends`: the windows the models
+        see (after a rest, with the gait spliced in: core.gait), whether the phone moves, the
+        strides a stop takes back, and the gyro bias as of its stride (still strides update it
+        first)."""
         if self.motion is None:
-            return [True] * len(ends), [self.bias.bias] * len(ends)
+            return raw, [True] * len(ends), [0] * len(ends), [self.bias.bias] * len(ends)
         span, w = self.motion.params.span, self.window
-        moving, biases = [], []
+        moving, settled, biases = [], [], []
+        spliced: dict[int, np.ndarray] = {}
         for j, e in enumerate(ends):
+            was_still = self.motion.still
             # Only this segment's own samples: the padding of its start is flat, not still.
-            moves = self.motion.update(raw[j, w - min(span, e + 1) :])
+            moves = self.motion.update(raw[j, w - min(span, e + 1) :], self.stride)
+            if moves:
+                if was_still:
+                    self.gait.set_off(raw[j])
+                if self.gait.resumed:
+                    spliced[j] = self.gait.apply(raw[j])
+            elif not was_still:
+                self.gait.stopped(raw[j], e + 1, self.motion.settled)
             if self.motion.run > self.bias.params.settle:
                 self.bias.update(raw[j, w - self.stride :, 3:6])
             moving.append(moves)
+            settled.append(self.motion.settled)
             biases.append(self.bias.bias)  # replaced, never mutated, by update
-        return moving, biases
+        if spliced:
+            raw = raw.copy()  # a view of the history in the streaming case
+            for j, win in spliced.items():
+                raw[j] = win
+        return raw, moving, settled, biases
 
     def _cut(self, hist: np.ndarray, ends: range, base: int, t: np.ndarray) -> list[WindowJob]:
         """Jobs for the windows ending at segment indices `ends` (a stride apart; history row
@@ -238,7 +263,7 @@ class Tracker:
             raw = hist[None, rel[0] - w + 1 : rel[0] + 1]
         else:
             raw = windows_at(hist, np.array(rel), w)
-        moving, biases = self._motion(raw, ends)
+        raw, moving, settled, biases = self._motion(raw, ends)
         # By the window's index in the stream, so chunking does not change which; at a phase
         # from the stream's own clock, so that streams do not all score at once.
         phase = self._phase or 0  # set by push, from this stream's first grid sample
@@ -272,7 +297,7 @@ class Tracker:
                 win = raw[j].astype(np.float32)
             t_end = float(t[j * self.stride])
             model = self._model_for(name)
-            jobs.append(WindowJob(self._issued, t_end, win, name, model, moving[j]))
+            jobs.append(WindowJob(self._issued, t_end, win, name, model, moving[j], settled[j]))
             self._issued += 1
         return jobs
 
@@ -289,12 +314,39 @@ class Tracker:
         drift = self.registry.drift_attachments
         active = [j.moving and j.attachment in drift for j in jobs]
         dpsi = self.drift.step(out[:, 0], out[:, 1], active) if any(active) else out[:, 1]
-        xy, psi = self.integrator.step(out[:, 0], dpsi)
+        xy, psi = self._integrate(jobs, out[:, 0], dpsi)
         self._completed += len(jobs)
         return [
             Pose(job.t, p[0], p[1], h, job.attachment, job.moving)
             for job, p, h in zip(jobs, xy.tolist(), psi.tolist(), strict=True)
         ]
+
+    def _integrate(
+        self, jobs: list[WindowJob], dl: np.ndarray, dpsi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The integrator's steps, where a stop takes back its `settled` strides: it returns to
+        the pose before them (they were still: what they walked and turned was the model's lag
+        and the gyro's bias)."""
+        cuts = [k for k, job in enumerate(jobs) if job.settled] + [len(jobs)]
+        parts_xy, parts_psi, lo = [], [], 0
+        for hi in cuts:
+            if lo < hi:
+                xy, psi = self.integrator.step(dl[lo:hi], dpsi[lo:hi])
+                parts_xy.append(xy)
+                parts_psi.append(psi)
+                if self._trail_len:
+                    keep = self._trail_len
+                    rows = np.column_stack([xy[-keep:], psi[-keep:]]).tolist()
+                    self._trail = [*self._trail, *map(tuple, rows)][-keep:]
+            if hi < len(jobs):
+                n = min(jobs[hi].settled, len(self._trail) - 1)
+                if n > 0:
+                    self.integrator.x, self.integrator.y, self.integrator.psi = self._trail[-n - 1]
+                    self._trail[-n:] = [self._trail[-n - 1]] * n
+            lo = hi
+        if len(parts_xy) <= 1:
+            return (parts_xy[0], parts_psi[0]) if parts_xy else self.integrator.step(dl, dpsi)
+        return np.concatenate(parts_xy), np.concatenate(parts_psi)
 
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state (the registry is not part of it)."""
@@ -313,6 +365,8 @@ class Tracker:
             "issued": self._issued,
             "completed": self._completed,
             "phase": self._phase,
+            "trail": [list(p) for p in self._trail],
+            "gait": self.gait.state_dict(),
         }
 
     @classmethod
@@ -333,6 +387,9 @@ class Tracker:
         tr._append(unpack(state["tail"], 6))
         tr._issued, tr._completed = int(state["issued"]), int(state["completed"])
         tr._phase = state.get("phase", 0)  # states from before the phase scored from 0
+        tr._trail = [(float(x), float(y), float(h)) for x, y, h in state.get("trail", [])]
+        if "gait" in state:  # states from before the splice have none
+            tr.gait.load(state["gait"])
         tr._taken = tr._drop_totals()
         return tr
 
