@@ -2,7 +2,6 @@
 // stream to the service, and the live track with attachment and latency.
 "use strict";
 
-const COLUMNS = ["t", "ax", "ay", "az", "gx", "gy", "gz"];
 const $ = (id) => document.getElementById(id);
 const state = { source: "phone", samples: null, link: null, watch: null, motion: null,
                 poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
@@ -39,25 +38,7 @@ function showSource() {
 }
 $("source").addEventListener("change", showSource);
 
-// ---------------------------------------------------------------- a CSV in the wire layout
-function parseCsv(text) {
-  const lines = text.replace(/^\ufeff/, "").split(/\r?\n/).filter((l) => l.trim() !== "");
-  if (lines.length < 2) throw new Error("the CSV needs a header and at least one row");
-  const header = lines[0].split(",").map((h) => h.trim());
-  const missing = COLUMNS.filter((c) => !header.includes(c));
-  if (missing.length) throw new Error("header lacks " + missing.join(", ") +
-                                      "; expected " + COLUMNS.join(","));
-  const idx = COLUMNS.map((c) => header.indexOf(c));
-  return lines.slice(1).map((line, i) => {
-    const cells = line.split(",");
-    if (cells.length !== header.length)
-      throw new Error(`row ${i + 1} has ${cells.length} columns, the header ${header.length}`);
-    const row = idx.map((j) => Number(cells[j]));
-    if (row.some((v) => !Number.isFinite(v))) throw new Error(`row ${i + 1} is not numeric`);
-    return row;
-  });
-}
-
+// ---------------------------------------------------------------- a CSV file
 $("file").addEventListener("change", async () => {
   const f = $("file").files[0];
   if (!f) return;
@@ -153,7 +134,10 @@ async function start() {
   resetTrack();
   state.running = true;
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
-  if (state.source === "watch") { startWatch(url, device, token, 0); return; }
+  if (state.source === "watch") {
+    state.watch = new Watch(url, device, token, { message: onMessage, status: setStatus, closed: onClosed });
+    return;
+  }
   const frameSize = state.source === "csv" ? Math.max(1, Math.min(1000, Number($("frame").value) || 10)) : 10;
   state.link = new Link(url, device, token, $("attachment").value, frameSize, {
     message: onMessage, status: setStatus, log, sent: onSent, closed: onClosed,
@@ -202,7 +186,10 @@ function onMessage(msg) {
   } else if (msg.type === "session") {
     log(`device started session ${msg.session}`);
     state.poses = [];
-  } else if (msg.type !== "watching") {
+  } else if (msg.type === "watching") {
+    state.poses = [];
+    log(`watching ${msg.device_id}` + (msg.session ? ` (session ${msg.session})` : ": no session yet"));
+  } else {
     log(JSON.stringify(msg));
   }
 }
@@ -229,39 +216,11 @@ function onPose(p) {
   scheduleDraw();
 }
 
-// ---------------------------------------------------------------- watching another device
-function startWatch(url, device, token, attempt) {
-  const ws = new WebSocket(socketUrl(url, "/v1/watch", device, token));
-  state.watch = ws;
-  setStatus("connecting");
-  ws.onopen = () => setStatus("watching " + device);
-  ws.onmessage = (ev) => {
-    const msg = JSON.parse(ev.data);
-    if (msg.type === "watching") {
-      attempt = 0;
-      state.poses = [];
-      log(`watching ${msg.device_id}` + (msg.session ? ` (session ${msg.session})` : ": no session yet"));
-    }
-    onMessage(msg);
-  };
-  ws.onclose = (ev) => {
-    if (!state.running || ev.code === 1008) {
-      setStatus(`closed (${ev.code}${ev.reason ? ": " + ev.reason : ""})`);
-      onClosed();
-      return;
-    }
-    const wait = BACKOFF_MS[Math.min(attempt, BACKOFF_MS.length - 1)];
-    setStatus(`offline, retrying in ${(wait / 1000).toFixed(1)} s`);
-    state.timer = setTimeout(() => state.running && startWatch(url, device, token, attempt + 1), wait);
-  };
-}
-
 // ---------------------------------------------------------------- controls
 function stop() {
   clearTimeout(state.timer);
   if (state.source === "watch") {
-    state.running = false;
-    if (state.watch) state.watch.close(1000, "stopped by the user");
+    state.watch.stop();
   } else if (state.link) {
     // A phone's walk ends gracefully (every pose, then the summary); a replay just stops.
     stopMotion();

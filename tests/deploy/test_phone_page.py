@@ -23,58 +23,10 @@ import numpy as np
 import pytest
 from browser import DevTools, chromium, needs_chromium
 from ionet_stack import ROOT, ionet_server
+from phone_feed import FEED, PERIOD_MS, open_page, recording, sensor_logger_pushes, w3c_events
 
 pytestmark = needs_chromium
-SECONDS = 12.0
-PERIOD_MS = 10  # one event every ~10 ms (timers are irregular: the resampler handles it)
 FIGURES = ROOT / "docs" / "figures"
-DATA = Path(os.environ.get("IONET_DATA", ROOT.parent / "shared" / "datasets"))
-
-
-def recording() -> np.ndarray:
-    """Rows [t, ax..gz] of a real OxIOD walk (a synthetic one without ../shared)."""
-    n = round(SECONDS * 100)
-    path = DATA / "oxiod/handheld/data1/syn/imu4.csv"
-    if path.is_file():
-        from ionet.core.readers import load_recording
-
-        rec = load_recording(path)
-        return np.column_stack([rec.t, rec.imu])[:n]
-    from ionet.core.synthetic import synthesize
-
-    rec = synthesize("handheld", SECONDS + 1, seed=7)
-    return np.column_stack([rec.t, rec.imu])[:n]
-
-
-def w3c_events(rows: np.ndarray, inverted: bool) -> list[list[float]]:
-    """[x, y, z, alpha, beta, gamma] per event: accelerationIncludingGravity and rotationRate."""
-    acc = -rows[:, 1:4] if inverted else rows[:, 1:4]
-    return np.column_stack([acc, np.degrees(rows[:, 4:7])]).tolist()
-
-
-FEED = """
-window.fed = 0;
-DeviceMotionEvent.requestPermission = async () => { window.asked = true; return "granted"; };
-window.feed = (events, period) => {
-  const id = setInterval(() => {
-    if (window.fed >= events.length) { clearInterval(id); return; }
-    const e = events[window.fed++];
-    window.dispatchEvent(new DeviceMotionEvent("devicemotion", {
-      accelerationIncludingGravity: { x: e[0], y: e[1], z: e[2] },
-      rotationRate: { alpha: e[3], beta: e[4], gamma: e[5] }, interval: period }));
-  }, period);
-};
-"""
-
-
-async def open_page(dt: DevTools, base: str, width: int) -> None:
-    await dt.call("Page.enable")
-    await dt.call(
-        "Emulation.setDeviceMetricsOverride",
-        width=width, height=780 if width < 800 else 820, deviceScaleFactor=1, mobile=width < 800,
-    )  # fmt: skip
-    await dt.call("Page.navigate", url=base + "/")
-    await dt.wait_for("document.readyState === 'complete' && typeof state === 'object'", 15)
 
 
 async def walk(devtools: str, base: str, events: list[list[float]], width: int) -> dict[str, Any]:
@@ -239,20 +191,6 @@ def test_phone_page_reconnects_and_carries_on(tmp_path: Path) -> None:
     assert len(xy) > got["before"] + 10
     # The new session starts from the last pose (hello's initial): the track is continuous.
     assert float(np.linalg.norm(np.diff(xy, axis=0), axis=1).max()) < 0.5
-
-
-def sensor_logger_pushes(rows: np.ndarray, device: str) -> list[dict[str, Any]]:
-    """1 s Sensor Logger pushes (Android convention, total acceleration) of `rows`."""
-    ns = 1_765_800_000_000_000_000 + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
-    out = []
-    for i, lo in enumerate(range(0, len(rows), 100)):
-        payload = [
-            {"name": name, "time": int(t), "values": dict(zip("xyz", v, strict=True))}
-            for name, cols in (("totalacceleration", slice(1, 4)), ("gyroscope", slice(4, 7)))
-            for t, v in zip(ns[lo : lo + 100], rows[lo : lo + 100, cols].tolist(), strict=True)
-        ]
-        out.append({"messageId": i, "sessionId": "s1", "deviceId": device, "payload": payload})
-    return out
 
 
 async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list, list]:
