@@ -33,6 +33,7 @@ function showSource() {
   state.source = $("source").value;
   for (const [box, source] of [["csv-box", "csv"], ["phone-box", "phone"], ["total-box", "csv"]])
     $(box).hidden = state.source !== source;
+  if (state.source !== "phone") $("sensor-warning").hidden = true;
   $("start").disabled = state.running || (state.source === "csv" && !state.samples);
   $("start").textContent = state.source === "watch" ? "Watch" : "Start";
 }
@@ -98,11 +99,28 @@ function startMotion() {
     });
   window.addEventListener("devicemotion", onDeviceMotion);
   keepAwake();
-  setTimeout(() => {
-    if (state.running && state.motion && state.motion.events === 0)
-      log("no motion events yet: this browser or page gives no sensors (https needed)", "err");
-  }, 3000);
+  const motion = state.motion;
+  setTimeout(() => checkSensors(motion), SENSOR_CHECK_MS);
 }
+
+// No readings after a second (a laptop): say so, offer the replay, and end the empty stream.
+function checkSensors(motion) {
+  const problem = state.running && motion === state.motion && sensorProblem(motion);
+  if (!problem) return;
+  log(problem, "err");
+  $("s-frame").textContent = "no readings";
+  // Browsers give motion sensors only to secure pages: a phone on http:// gets none either.
+  $("sensor-text").textContent = problem + (window.isSecureContext ? " Open this page on a phone,"
+    : " Open this page over https (docs/phone.md),") + " or";
+  $("sensor-warning").hidden = false;
+  stopMotion();
+  state.link.stop("no motion sensors");
+}
+$("use-replay").addEventListener("click", () => {
+  $("source").value = "csv";
+  showSource();
+  $("file").click();
+});
 
 function stopMotion() {
   window.removeEventListener("devicemotion", onDeviceMotion);
@@ -132,6 +150,7 @@ async function start() {
   localStorage.setItem("ionet.url", url);
   localStorage.setItem("ionet.device", device);
   resetTrack();
+  $("sensor-warning").hidden = true;
   state.running = true;
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
   if (state.source === "watch") {

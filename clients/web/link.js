@@ -131,11 +131,11 @@ class Link {
     }
   }
 
-  stop() {
+  stop(reason = "stopped by the user") {
     this.stopped = true;
     clearTimeout(this.retry);
     clearInterval(this.timer);
-    if (this.ws) this.ws.close(1000, "stopped by the user");
+    if (this.ws) this.ws.close(1000, reason);
     else this.on.status("stopped");
   }
 }

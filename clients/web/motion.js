@@ -9,6 +9,8 @@
 const DEG = Math.PI / 180;
 // Samples averaged at the start to read gravity: about half a second of events.
 const SIGN_CHECK_S = 0.5;
+// Without one event with readings this long after Start, the device has no motion sensors.
+const SENSOR_CHECK_MS = 1000;
 
 // Rows of one run of events: raw until the sign is known, then corrected.
 class MotionRows {
@@ -19,6 +21,7 @@ class MotionRows {
     this.pending = [];
     this.lastT = -Infinity;
     this.events = 0;
+    this.samples = 0;       // events with readings: rows
     this.skipped = 0;       // events without the values, or not later than the previous one
   }
 
@@ -32,6 +35,7 @@ class MotionRows {
       return;
     }
     this.lastT = row[0];
+    this.samples++;
     if (this.sign !== null) {
       this.onRows([this.correct(row)]);
       return;
@@ -56,6 +60,16 @@ class MotionRows {
     const s = this.sign;
     return [row[0], s * row[1], s * row[2], s * row[3], row[4], row[5], row[6]];
   }
+}
+
+// What the first SENSOR_CHECK_MS of events say: null if one had readings. A laptop's Chromium
+// fires one event with every value null, so events alone prove nothing.
+function sensorProblem(motion) {
+  if (motion.samples > 0) return null;
+  return motion.events === 0
+    ? "No motion events in 1 s: this browser gives the page no motion sensors."
+    : `${motion.events} motion event${motion.events > 1 ? "s" : ""} in 1 s, none with ` +
+      "readings: this device has no motion sensors.";
 }
 
 // iOS asks for permission, and only inside a user gesture: call this first in the tap.

@@ -3,6 +3,7 @@ pushes, and the page itself opened at a phone's or a laptop's width."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -14,6 +15,8 @@ from ionet_stack import ROOT
 SECONDS = 12.0
 PERIOD_MS = 10  # one event every ~10 ms (timers are irregular: the resampler handles it)
 DATA = Path(os.environ.get("IONET_DATA", ROOT.parent / "shared" / "datasets"))
+PHONE = (360, 740)  # the viewport of issue 24's phone
+LAPTOP = (1280, 820)
 
 
 def recording() -> np.ndarray:
@@ -37,6 +40,8 @@ def w3c_events(rows: np.ndarray, inverted: bool) -> list[list[float]]:
     return np.column_stack([acc, np.degrees(rows[:, 4:7])]).tolist()
 
 
+# window.feed(events, period) dispatches them; started in the same task as the Start tap, so
+# the first event comes long before the page's 1 s sensor check, however loaded the box.
 FEED = """
 window.fed = 0;
 DeviceMotionEvent.requestPermission = async () => { window.asked = true; return "granted"; };
@@ -52,11 +57,18 @@ window.feed = (events, period) => {
 """
 
 
+def start_and_feed(events: list[list[float]]) -> str:
+    """JavaScript: tap Start, and feed `events` from the same task on (see FEED)."""
+    start = "document.getElementById('start').click();"
+    return start + f"window.feed({json.dumps(events)}, {PERIOD_MS})"
+
+
 async def open_page(dt: DevTools, base: str, width: int) -> None:
     await dt.call("Page.enable")
     await dt.call(
         "Emulation.setDeviceMetricsOverride",
-        width=width, height=780 if width < 800 else 820, deviceScaleFactor=1, mobile=width < 800,
+        width=width, height=PHONE[1] if width < 800 else LAPTOP[1], deviceScaleFactor=1,
+        mobile=width < 800,
     )  # fmt: skip
     await dt.call("Page.navigate", url=base + "/")
     await dt.wait_for("document.readyState === 'complete' && typeof state === 'object'", 15)

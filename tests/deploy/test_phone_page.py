@@ -2,7 +2,7 @@
 
 Synthetic `DeviceMotionEvent`s built from a real recording (W3C fields: m/s^2 with gravity,
 rotation rates in deg/s; once in the W3C sign convention, once inverted as iOS reports it)
-are dispatched into the page after its Start tap; the page must check the sign from
+are dispatched into the page from its Start tap on; the page must check the sign from
 gravity, stream them, and show the poses REST gives for the same samples. Chromium's own
 virtual sensors then show which axis each rotationRate field is. Screenshots at 360 and
 1280 px are written to the test's folder (and to docs/figures/ with IONET_SCREENSHOTS=1).
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import base64
-import json
 import os
 import shutil
 from pathlib import Path
@@ -23,7 +22,7 @@ import numpy as np
 import pytest
 from browser import DevTools, chromium, needs_chromium
 from ionet_stack import ROOT, ionet_server
-from phone_feed import FEED, PERIOD_MS, open_page, recording, sensor_logger_pushes, w3c_events
+from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_and_feed, w3c_events
 
 pytestmark = needs_chromium
 FIGURES = ROOT / "docs" / "figures"
@@ -37,9 +36,7 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await open_page(dt, base, width)
         await dt.js(FEED + f"document.getElementById('device').value = 'phone-{width}';")
         assert await dt.js("document.getElementById('source').value") == "phone"
-        await dt.js("document.getElementById('start').click()")
-        await dt.wait_for("document.getElementById('s-status').textContent === 'streaming'", 15)
-        await dt.js(f"window.feed({json.dumps(events)}, {PERIOD_MS})")
+        await dt.js(start_and_feed(events))
         await dt.wait_for(
             f"window.fed === {len(events)}"
             " && state.sent + state.motion.skipped === state.motion.events",
@@ -155,9 +152,7 @@ async def dropped_walk(devtools: str, base: str, events: list[list[float]]) -> d
         dt = DevTools(ws)
         await open_page(dt, base, 360)
         await dt.js(FEED + "document.getElementById('device').value = 'phone-drop';")
-        await dt.js("document.getElementById('start').click()")
-        await dt.wait_for("document.getElementById('s-status').textContent === 'streaming'", 15)
-        await dt.js(f"window.feed({json.dumps(events)}, {PERIOD_MS})")
+        await dt.js(start_and_feed(events))
         await dt.wait_for("state.poses.length >= 10", 30)
         before = await dt.js("state.poses.length")
         await dt.js("state.link.ws.close(4000, 'network lost')")  # as a dropped connection
