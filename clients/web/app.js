@@ -31,8 +31,11 @@ function setStatus(text) { $("s-status").textContent = text; }
 
 function showSource() {
   state.source = $("source").value;
-  for (const [box, source] of [["csv-box", "csv"], ["phone-box", "phone"], ["total-box", "csv"]])
+  for (const [box, source] of [["csv-box", "csv"], ["phone-box", "phone"], ["total-box", "csv"],
+                             ["hz-box", "phone"]])
     $(box).hidden = state.source !== source;
+  for (const guide of document.querySelectorAll("[data-guide]"))
+    guide.hidden = guide.dataset.guide !== state.source;
   if (state.source !== "phone") $("sensor-warning").hidden = true;
   $("start").disabled = state.running || (state.source === "csv" && !state.samples);
   $("start").textContent = state.source === "watch" ? "Watch" : "Start";
@@ -92,9 +95,10 @@ function startMotion() {
     (rows) => state.link && state.link.push(rows),
     (info) => {
       const g = info.gravity.map((v) => v.toFixed(2)).join(", ");
-      $("s-frame").textContent = info.sign > 0 ? "as W3C (+g up)" : "inverted, corrected";
-      log(`gravity at start (${g}), |g| = ${info.norm.toFixed(2)} m/s²: ` +
-          (info.sign > 0 ? "W3C signs" : "signs inverted (iOS style): corrected"),
+      const found = info.sign > 0 ? "readings the right way up"
+        : "readings upside down (iPhone style), flipped";
+      $("s-frame").textContent = found;
+      log(`gravity at start (${g}), |g| = ${info.norm.toFixed(2)} m/s²: ${found}`,
           Math.abs(info.norm - 9.81) > 2 ? "err" : "");
     });
   window.addEventListener("devicemotion", onDeviceMotion);

@@ -49,7 +49,9 @@ async def start_without_sensors(devtools: str, base: str, no_events: bool) -> di
         out["after_offer"] = await dt.js(
             f"(() => {{ const shown = {SHOWN}; return {{"
             " source: document.getElementById('source').value,"
-            " csv: shown('csv-box'), warning: shown('sensor-warning') }; })()"
+            " csv: shown('csv-box'), warning: shown('sensor-warning'),"
+            " guides: [...document.querySelectorAll('[data-guide]')]"
+            "   .filter((e) => !e.hidden).map((e) => e.dataset.guide) }; })()"
         )
         return out
 
@@ -72,4 +74,4 @@ def test_page_without_motion_sensors_says_so_and_offers_the_replay(
     assert "replay a CSV file instead" in got["warning"], got
     assert got["frame"] == "no readings" and not got["running"], got
     assert "no motion sensors" in got["log"], got["log"]
-    assert got["after_offer"] == {"source": "csv", "csv": True, "warning": False}
+    assert got["after_offer"] == {"source": "csv", "csv": True, "warning": False, "guides": ["csv"]}

@@ -26,6 +26,10 @@ from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_a
 
 pytestmark = needs_chromium
 FIGURES = ROOT / "docs" / "figures"
+VISIBLE_GUIDE = (
+    "[...document.querySelectorAll('[data-guide]')].filter((e) => !e.hidden)"
+    ".map((e) => [e.innerText, e.getBoundingClientRect().bottom])"
+)
 
 
 async def walk(devtools: str, base: str, events: list[list[float]], width: int) -> dict[str, Any]:
@@ -36,6 +40,7 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await open_page(dt, base, width)
         await dt.js(FEED + f"document.getElementById('device').value = 'phone-{width}';")
         assert await dt.js("document.getElementById('source').value") == "phone"
+        guide = await dt.js(VISIBLE_GUIDE)
         await dt.js(start_and_feed(events))
         await dt.wait_for(
             f"window.fed === {len(events)}"
@@ -53,6 +58,8 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         shot = await dt.call("Page.captureScreenshot", format="png")
         return {
             "asked": await dt.js("window.asked === true"),
+            "guide": guide,
+            "screen": await dt.js("innerHeight"),
             "status": await dt.js("document.getElementById('s-status').textContent"),
             "frame": await dt.js("document.getElementById('s-frame').textContent"),
             "sent_t": await dt.js("state.sentT"),
@@ -95,7 +102,9 @@ def test_phone_page_streams_motion_events_as_rest(
     if os.environ.get("IONET_SCREENSHOTS") == "1":
         shutil.copy(tmp_path / name, FIGURES / name)
     assert got["asked"], "DeviceMotionEvent.requestPermission was not asked in the tap"
-    assert got["frame"] == ("inverted, corrected" if inverted else "as W3C (+g up)")
+    assert got["frame"] == (
+        "readings upside down (iPhone style), flipped" if inverted else "readings the right way up"
+    )
     assert got["status"].startswith("closed (1000"), got["log"]
     assert "error" not in got["log"].replace("WebSocket error", "!"), got["log"]
     poses = got["poses"]
@@ -109,6 +118,10 @@ def test_phone_page_streams_motion_events_as_rest(
     assert [q["attachment"] for q in poses] == [q["attachment"] for q in want]
     assert got["overflow"] <= 0, f"the page is wider than {width} px"
     assert got["painted"] > 50, "no handheld-coloured track on the canvas"
+    # The guide, on the first screen before Start.
+    ((guide, guide_bottom),) = got["guide"]
+    assert all(word in guide for word in ("upright", "Start", "walk")), guide
+    assert guide_bottom <= got["screen"]
 
 
 async def engine_rows(devtools: str, base: str) -> list[list[float]]:
@@ -188,7 +201,7 @@ def test_phone_page_reconnects_and_carries_on(tmp_path: Path) -> None:
     assert float(np.linalg.norm(np.diff(xy, axis=0), axis=1).max()) < 0.5
 
 
-async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list, list]:
+async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list, list, list]:
     from websockets.asyncio.client import connect
 
     async with connect(devtools, max_size=None, proxy=None) as ws:
@@ -198,8 +211,9 @@ async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list
             "const s = document.getElementById('source'); s.value = 'watch';"
             "s.dispatchEvent(new Event('change'));"
             "document.getElementById('device').value = 'logger-1';"
-            "document.getElementById('start').click()"
         )
+        guide = await dt.js(VISIBLE_GUIDE)
+        await dt.js("document.getElementById('start').click()")
         await dt.wait_for(
             "document.getElementById('s-status').textContent === 'watching logger-1'", 15
         )
@@ -209,12 +223,14 @@ async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list
             expected = (len(rows) - 1) // 10
             await dt.wait_for(f"state.poses.length >= {expected}", 30, "state.poses.length")
             logged = (await http.get("/v1/devices/logger-1/poses")).json()["poses"]
-        return list(await dt.js("state.poses")), logged
+        return list(await dt.js("state.poses")), logged, guide
 
 
 def test_phone_page_watches_a_device_fed_by_sensor_logger(tmp_path: Path) -> None:
     rows = recording()[:600]
     with ionet_server(tmp_path) as base, chromium(tmp_path) as devtools:
-        watched, logged = asyncio.run(watch_pushed(devtools, base, rows))
+        watched, logged, guide = asyncio.run(watch_pushed(devtools, base, rows))
+    ((text, _),) = guide
+    assert "device id" in text and "Watch" in text, text
     assert len(watched) == len(logged) == (len(rows) - 1) // 10
     assert watched == [{"type": "pose", **p} for p in logged]
