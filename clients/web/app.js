@@ -5,7 +5,7 @@
 const $ = (id) => document.getElementById(id);
 const state = { source: "phone", samples: null, link: null, watch: null, motion: null,
                 poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
-                wakeLock: null, timer: null, running: false };
+                rate: null, ticker: null, wakeLock: null, timer: null, running: false };
 
 function defaultUrl() {
   const served = location.protocol.startsWith("http") && location.port !== "8080";
@@ -134,8 +134,10 @@ function stopMotion() {
 
 // ---------------------------------------------------------------- the stream
 function resetTrack() {
-  Object.assign(state, { poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0 });
+  Object.assign(state, { poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
+                         rate: new RateMeter(performance.now()) });
   for (const id of ["s-sent", "s-poses"]) $(id).textContent = "0";
+  $("s-rate").textContent = "–";
   scheduleDraw();
 }
 
@@ -155,7 +157,7 @@ async function start() {
   localStorage.setItem("ionet.device", device);
   resetTrack();
   $("sensor-warning").hidden = true;
-  state.running = true;
+  Object.assign(state, { running: true, ticker: setInterval(showRate, 1000) });
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
   if (state.source === "watch") {
     state.watch = new Watch(url, device, token, { message: onMessage, status: setStatus, closed: onClosed });
@@ -183,6 +185,7 @@ function onSent(rows) {
 
 function onClosed() {
   clearTimeout(state.timer);
+  clearInterval(state.ticker);
   stopMotion();
   state.running = false;
   $("stop").disabled = true; $("source").disabled = false;
@@ -226,17 +229,29 @@ function onPose(p) {
   while (lo < hi) { const mid = (lo + hi) >> 1; if (f[mid].last < p.t) lo = mid + 1; else hi = mid; }
   if (f.length && f[lo].last >= p.t) state.latencies.push(now - f[lo].at);
   if (state.latencies.length > 50) state.latencies.shift();
-  const secs = (now - (state.startedAt || now)) / 1000;
+  state.rate.add(now);
   $("s-poses").textContent = state.poses.length;
-  $("s-rate").textContent = (state.poses.length / Math.max(secs, 1e-3)).toFixed(1);
+  showRate();
   const sorted = [...state.latencies].sort((a, b) => a - b);
   $("s-lat").textContent = sorted.length ? sorted[sorted.length >> 1].toFixed(1) : "–";
   $("s-pos").textContent = `${p.x.toFixed(2)}, ${p.y.toFixed(2)} m`;
-  $("s-psi").textContent = (p.psi * 180 / Math.PI).toFixed(0);
+  $("s-psi").textContent = headingDegrees(p.psi);
   $("s-att").textContent = p.attachment;
   // "still" while the motion detector holds the phone; a server without the flag: moving.
   $("s-state").textContent = p.moving === false ? "still" : "moving";
   scheduleDraw();
+}
+
+// Poses a second, refreshed also while none come (a watched device that stopped reads 0).
+function showRate() {
+  const rate = state.rate ? state.rate.perSecond(performance.now()) : null;
+  $("s-rate").textContent = rate === null ? "–" : rate.toFixed(1);
+}
+
+// psi is unwrapped (turns add up): the heading shown is in [0, 360).
+function headingDegrees(psi) {
+  const deg = Math.round(psi * 180 / Math.PI) % 360;
+  return deg < 0 ? deg + 360 : deg;
 }
 
 // ---------------------------------------------------------------- controls

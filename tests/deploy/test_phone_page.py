@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import math
 import os
 import shutil
 from pathlib import Path
@@ -62,6 +63,7 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
             "screen": await dt.js("innerHeight"),
             "status": await dt.js("document.getElementById('s-status').textContent"),
             "frame": await dt.js("document.getElementById('s-frame').textContent"),
+            "heading": await dt.js("document.getElementById('s-psi').textContent"),
             "sent_t": await dt.js("state.sentT"),
             "skipped": await dt.js("state.motion ? state.motion.skipped : -1"),
             "poses": await dt.js("state.poses"),
@@ -122,6 +124,8 @@ def test_phone_page_streams_motion_events_as_rest(
     ((guide, guide_bottom),) = got["guide"]
     assert all(word in guide for word in ("upright", "Start", "walk")), guide
     assert guide_bottom <= got["screen"]
+    # The heading in [0, 360), from the last pose's unwrapped psi.
+    assert got["heading"] == str(math.floor(math.degrees(poses[-1]["psi"]) + 0.5) % 360)
 
 
 async def engine_rows(devtools: str, base: str) -> list[list[float]]:
