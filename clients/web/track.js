@@ -1,40 +1,101 @@
-// The pose track on a canvas: metres, square aspect, coloured by attachment.
+// The pose track on a canvas: metres, square aspect, coloured by attachment, with labelled
+// axes (x along the bottom, y on the left) whose labels are never cut off or overlapping.
 "use strict";
 
 const COLORS = { handheld: "#1f77b4", pocket: "#d62728", handbag: "#2ca02c",
                  trolley: "#9467bd", body: "#8c564b" };
-const GRID_STEPS = [0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
+const GRID_STEPS = [0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
+const LABEL_H = 11, GAP = 4;  // label height (the font's size) and the space around labels
 
+// "1.5", "-2", "0" (never "-0"): one decimal only where the grid step needs it.
+const tickText = (v, step) => String(+v.toFixed(step < 1 ? 1 : 0) || 0);
+
+// The track's frame in the plot area: scale (px per metre), centre, the metres in view.
+function fitView(bounds, box) {
+  const span = Math.max(bounds.maxX - bounds.minX, bounds.maxY - bounds.minY) * 1.1;
+  const scale = Math.min(box.w / span, box.h / span);
+  const cx = (bounds.minX + bounds.maxX) / 2, cy = (bounds.minY + bounds.maxY) / 2;
+  return { scale, cx, cy, x0: cx - box.w / 2 / scale, x1: cx + box.w / 2 / scale,
+           y0: cy - box.h / 2 / scale, y1: cy + box.h / 2 / scale };
+}
+
+const ticks = (lo, hi, step) => {
+  const out = [];  // bounded: at most 200 lines, whatever the numbers
+  for (let v = Math.ceil(lo / step) * step; v <= hi && out.length < 200; v += step) out.push(v);
+  return out;
+};
+
+// The finest step whose labels fit between grid lines (one step for both axes: square cells).
+function gridStep(g, view) {
+  const widest = (s) => Math.max(...[view.x0, view.x1].map((v) => g.measureText(tickText(v, s)).width));
+  return GRID_STEPS.find((s) => s * view.scale >= Math.max(40, widest(s) + 3 * GAP)) ||
+         GRID_STEPS[GRID_STEPS.length - 1];
+}
+
+// Returns the axis labels drawn, each {text, x0, y0, x1, y1} in CSS px.
 function drawTrack(canvas, poses) {
   const dpr = window.devicePixelRatio || 1;
   const w = canvas.clientWidth, h = canvas.clientHeight;
-  if (w < 2 || h < 2) return;  // not laid out (hidden): nothing to draw
+  if (w < 2 || h < 2) return [];  // not laid out (hidden): nothing to draw
   if (canvas.width !== Math.round(w * dpr) || canvas.height !== Math.round(h * dpr)) {
     canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr);
   }
   const g = canvas.getContext("2d");
   g.setTransform(dpr, 0, 0, dpr, 0, 0);
   g.clearRect(0, 0, w, h);
-  let minX = -1, maxX = 1, minY = -1, maxY = 1;
+  g.font = `${LABEL_H}px system-ui`; g.textBaseline = "top";
+  const bounds = { minX: -1, maxX: 1, minY: -1, maxY: 1 };
   for (const p of poses) {
-    minX = Math.min(minX, p.x); maxX = Math.max(maxX, p.x);
-    minY = Math.min(minY, p.y); maxY = Math.max(maxY, p.y);
+    bounds.minX = Math.min(bounds.minX, p.x); bounds.maxX = Math.max(bounds.maxX, p.x);
+    bounds.minY = Math.min(bounds.minY, p.y); bounds.maxY = Math.max(bounds.maxY, p.y);
   }
-  // The margin shrinks with the canvas so that the scale stays positive at any width.
-  const pad = Math.min(30, w / 8, h / 8), span = Math.max(maxX - minX, maxY - minY) * 1.1;
-  const scale = Math.min((w - 2 * pad) / span, (h - 2 * pad) / span);
-  const cx = (minX + maxX) / 2, cy = (minY + maxY) / 2;
-  const X = (x) => w / 2 + (x - cx) * scale, Y = (y) => h / 2 - (y - cy) * scale;
-  const step = GRID_STEPS.find((s) => s * scale >= 40) || GRID_STEPS[GRID_STEPS.length - 1];
-  g.strokeStyle = "#eef1f4"; g.lineWidth = 1; g.font = "11px system-ui"; g.fillStyle = "#8a96a3";
-  // Bounded loops: at most w / 40 lines each way, whatever the numbers.
-  for (let i = 0, x = Math.ceil((cx - w / 2 / scale) / step) * step; i < 200 && X(x) < w; i++, x += step) {
-    g.beginPath(); g.moveTo(X(x), 0); g.lineTo(X(x), h); g.stroke();
-    g.fillText(`${+x.toFixed(1)} m`, X(x) + 2, h - 4);
+  // The y labels' column depends on the scale (their values), the scale on the column: the
+  // second pass fits the column to the first pass's labels.
+  let left = g.measureText("y (m)").width + 2 * GAP, box, view, step;
+  for (let pass = 0; pass < 2; pass++) {
+    box = { x: left, y: GAP, w: Math.max(1, w - left - GAP), h: Math.max(1, h - LABEL_H - 3 * GAP) };
+    view = fitView(bounds, box);
+    step = gridStep(g, view);
+    left = Math.max(g.measureText("y (m)").width,
+                    ...ticks(view.y0, view.y1, step).map((v) => g.measureText(tickText(v, step)).width)) + 2 * GAP;
   }
-  for (let i = 0, y = Math.ceil((cy - h / 2 / scale) / step) * step; i < 200 && Y(y) > 0; i++, y += step) {
-    g.beginPath(); g.moveTo(0, Y(y)); g.lineTo(w, Y(y)); g.stroke();
+  const X = (x) => box.x + box.w / 2 + (x - view.cx) * view.scale;
+  const Y = (y) => box.y + box.h / 2 - (y - view.cy) * view.scale;
+
+  g.strokeStyle = "#eef1f4"; g.lineWidth = 1;
+  for (const x of ticks(view.x0, view.x1, step)) {
+    g.beginPath(); g.moveTo(X(x), box.y); g.lineTo(X(x), box.y + box.h); g.stroke();
   }
+  for (const y of ticks(view.y0, view.y1, step)) {
+    g.beginPath(); g.moveTo(box.x, Y(y)); g.lineTo(box.x + box.w, Y(y)); g.stroke();
+  }
+  g.strokeStyle = "#cfd6dd";  // the axes: left and bottom edges of the plot area
+  g.beginPath(); g.moveTo(box.x, box.y); g.lineTo(box.x, box.y + box.h);
+  g.lineTo(box.x + box.w, box.y + box.h); g.stroke();
+
+  // Titles first, so that a tick label in their way is the one left out.
+  const labels = [];
+  const place = (text, x, y) => {
+    const b = { text, x0: x, y0: y, x1: x + g.measureText(text).width, y1: y + LABEL_H };
+    const clash = labels.some((o) => b.x0 < o.x1 + GAP && o.x0 < b.x1 + GAP &&
+                                     b.y0 < o.y1 && o.y0 < b.y1);
+    if (clash || b.x0 < 0 || b.y0 < 0 || b.x1 > w || b.y1 > h) return;
+    labels.push(b);
+  };
+  const bottom = h - GAP - LABEL_H, yRight = box.x - GAP;
+  place("x (m)", w - GAP - g.measureText("x (m)").width, bottom);
+  place("y (m)", yRight - g.measureText("y (m)").width, box.y);
+  for (const x of ticks(view.x0, view.x1, step)) {
+    const text = tickText(x, step);
+    place(text, X(x) - g.measureText(text).width / 2, bottom);
+  }
+  for (const y of ticks(view.y0, view.y1, step)) {
+    const text = tickText(y, step);
+    place(text, yRight - g.measureText(text).width, Y(y) - LABEL_H / 2);
+  }
+  g.fillStyle = "#5f6b78";
+  for (const b of labels) g.fillText(b.text, b.x0, b.y0);
+
   g.lineWidth = 2;
   for (let i = 1; i < poses.length; i++) {
     g.strokeStyle = COLORS[poses[i].attachment] || "#444";
@@ -50,4 +111,5 @@ function drawTrack(canvas, poses) {
     g.beginPath(); g.moveTo(12, 0); g.lineTo(-6, 6); g.lineTo(-6, -6); g.closePath(); g.fill();
     g.restore();
   }
+  return labels;
 }

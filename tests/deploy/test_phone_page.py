@@ -3,9 +3,10 @@
 Synthetic `DeviceMotionEvent`s built from a real recording (W3C fields: m/s^2 with gravity,
 rotation rates in deg/s; once in the W3C sign convention, once inverted as iOS reports it)
 are dispatched into the page from its Start tap on; the page must check the sign from
-gravity, stream them, and show the poses REST gives for the same samples. Chromium's own
-virtual sensors then show which axis each rotationRate field is. Screenshots at 360 and
-1280 px are written to the test's folder (and to docs/figures/ with IONET_SCREENSHOTS=1).
+gravity, stream them, and show the poses REST gives for the same samples, with its guide,
+the heading in [0, 360) and labelled axes that fit. Chromium's own virtual sensors then
+show which axis each rotationRate field is. Screenshots at 360 x 740 and 1280 x 820 are
+written to the test's folder (and to docs/figures/ with IONET_SCREENSHOTS=1).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_a
 
 pytestmark = needs_chromium
 FIGURES = ROOT / "docs" / "figures"
+TITLES = ("x (m)", "y (m)")
 VISIBLE_GUIDE = (
     "[...document.querySelectorAll('[data-guide]')].filter((e) => !e.hidden)"
     ".map((e) => [e.innerText, e.getBoundingClientRect().bottom])"
@@ -56,11 +58,11 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await dt.wait_for(
             "document.getElementById('s-status').textContent.startsWith('closed')", 60
         )
+        await dt.js("window.scrollTo(0, 0)")
         shot = await dt.call("Page.captureScreenshot", format="png")
         return {
             "asked": await dt.js("window.asked === true"),
             "guide": guide,
-            "screen": await dt.js("innerHeight"),
             "status": await dt.js("document.getElementById('s-status').textContent"),
             "frame": await dt.js("document.getElementById('s-frame').textContent"),
             "heading": await dt.js("document.getElementById('s-psi').textContent"),
@@ -69,6 +71,11 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
             "poses": await dt.js("state.poses"),
             "log": await dt.js("document.getElementById('log').innerText"),
             "overflow": await dt.js("document.documentElement.scrollWidth - innerWidth"),
+            "plot": await dt.js(
+                "(() => { const c = document.getElementById('plot'), r = c.getBoundingClientRect();"
+                " return {w: c.clientWidth, h: c.clientHeight, bottom: r.bottom,"
+                " screen: innerHeight, labels: drawTrack(c, state.poses)}; })()"
+            ),
             "painted": await dt.js(
                 "(() => { const c = document.getElementById('plot');"
                 " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
@@ -78,6 +85,31 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
             ),
             "png": base64.b64decode(shot["data"]),
         }
+
+
+def assert_axes(plot: dict[str, Any]) -> None:
+    """Both axes labelled, every label whole inside the canvas, none overlapping, and the
+    numbers where they belong: linear in position, the same metres a pixel on both axes."""
+    labels, w, h = plot["labels"], plot["w"], plot["h"]
+    assert sorted(b["text"] for b in labels if b["text"] in TITLES) == list(TITLES), labels
+    for b in labels:
+        assert 0 <= b["x0"] < b["x1"] <= w and 0 <= b["y0"] < b["y1"] <= h, (b, w, h)
+    for i, a in enumerate(labels):
+        for b in labels[i + 1 :]:
+            apart_x = a["x1"] <= b["x0"] or b["x1"] <= a["x0"]
+            assert apart_x or a["y1"] <= b["y0"] or b["y1"] <= a["y0"], (a, b)
+    ticks = [b for b in labels if b["text"] not in TITLES]
+    bottom = max(b["y0"] for b in ticks)
+    slopes = []
+    for along_x in (True, False):
+        row = [b for b in ticks if (b["y0"] == bottom) == along_x]
+        assert len(row) >= 3, (along_x, labels)
+        value = np.array([float(b["text"]) for b in row])
+        centre = np.array([(b["x0"] + b["x1"] if along_x else b["y0"] + b["y1"]) / 2 for b in row])
+        slope, offset = np.polyfit(value, centre, 1)
+        assert np.abs(slope * value + offset - centre).max() < 0.5, row
+        slopes.append(slope)
+    assert slopes[0] > 0 > slopes[1] and math.isclose(slopes[0], -slopes[1], rel_tol=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -123,9 +155,12 @@ def test_phone_page_streams_motion_events_as_rest(
     # The guide, on the first screen before Start.
     ((guide, guide_bottom),) = got["guide"]
     assert all(word in guide for word in ("upright", "Start", "walk")), guide
-    assert guide_bottom <= got["screen"]
+    assert guide_bottom <= got["plot"]["screen"]
     # The heading in [0, 360), from the last pose's unwrapped psi.
     assert got["heading"] == str(math.floor(math.degrees(poses[-1]["psi"]) + 0.5) % 360)
+    # Labelled axes, and the whole plot (x labels included) on the first screen.
+    assert_axes(got["plot"])
+    assert got["plot"]["bottom"] <= got["plot"]["screen"], got["plot"]
 
 
 async def engine_rows(devtools: str, base: str) -> list[list[float]]:
