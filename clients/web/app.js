@@ -5,7 +5,8 @@
 const $ = (id) => document.getElementById(id);
 const state = { source: "phone", samples: null, link: null, watch: null, motion: null,
                 poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
-                rate: null, ticker: null, wakeLock: null, timer: null, running: false };
+                rate: null, ticker: null, device: "", wakeLock: null, timer: null,
+                running: false };
 
 function defaultUrl() {
   const served = location.protocol.startsWith("http") && location.port !== "8080";
@@ -157,7 +158,7 @@ async function start() {
   localStorage.setItem("ionet.device", device);
   resetTrack();
   $("sensor-warning").hidden = true;
-  Object.assign(state, { running: true, ticker: setInterval(showRate, 1000) });
+  Object.assign(state, { device, running: true, ticker: setInterval(showRate, 1000) });
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
   if (state.source === "watch") {
     state.watch = new Watch(url, device, token, { message: onMessage, status: setStatus, closed: onClosed });
@@ -271,12 +272,24 @@ $("stop").addEventListener("click", stop);
 $("attachment").addEventListener("change", () => {
   if (state.link) state.link.setAttachment($("attachment").value);
 });
+// The track as the page holds it, named for the device it came from and the time.
+const trackName = (ext) =>
+  `ionet-${state.device}-${new Date().toISOString().slice(0, 19).replace(/:/g, "-")}.${ext}`;
+$("dl-csv").addEventListener("click", () =>
+  saveFile(trackName("csv"), "text/csv", trackCsv(state.poses)));
+$("dl-geojson").addEventListener("click", () =>
+  saveFile(trackName("geojson"), "application/geo+json", trackGeoJson(state.poses, state.device)));
 
 let drawPending = false;
 function scheduleDraw() {
   if (!drawPending) {
     drawPending = true;
-    requestAnimationFrame(() => { drawPending = false; drawTrack($("plot"), state.poses); });
+    requestAnimationFrame(() => {
+      drawPending = false;
+      drawTrack($("plot"), state.poses);
+      $("dl-csv").disabled = state.poses.length < 1;
+      $("dl-geojson").disabled = state.poses.length < 2;  // a LineString needs two positions
+    });
   }
 }
 $("legend").innerHTML = Object.entries(COLORS)

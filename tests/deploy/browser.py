@@ -77,6 +77,18 @@ class DevTools:
         assert "exceptionDetails" not in out, out
         return out["result"].get("value")
 
+    async def download(self, button: str, folder: Path, pattern: str, timeout: float) -> Path:
+        """Click the element with id `button`; the file it downloads into `folder`."""
+        await self.call("Browser.setDownloadBehavior", behavior="allow", downloadPath=str(folder))
+        await self.js(f"document.getElementById({json.dumps(button)}).click()")
+        deadline = time.monotonic() + timeout
+        # Chromium writes NAME.crdownload and renames it when done: `pattern` sees whole files.
+        while not (done := sorted(folder.glob(pattern))):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no {pattern} in {folder}: {sorted(folder.iterdir())}")
+            await asyncio.sleep(0.1)
+        return done[-1]
+
     async def wait_for(self, expr: str, timeout: float, detail: str = "''") -> None:
         """Poll `expr` until true; on timeout, fail with the value of `detail`."""
         deadline = time.monotonic() + timeout

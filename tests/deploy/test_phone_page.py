@@ -4,18 +4,22 @@ Synthetic `DeviceMotionEvent`s built from a real recording (W3C fields: m/s^2 wi
 rotation rates in deg/s; once in the W3C sign convention, once inverted as iOS reports it)
 are dispatched into the page from its Start tap on; the page must check the sign from
 gravity, stream them, and show the poses REST gives for the same samples, with its guide,
-the heading in [0, 360) and labelled axes that fit. Chromium's own virtual sensors then
-show which axis each rotationRate field is. Screenshots at 360 x 740 and 1280 x 820 are
-written to the test's folder (and to docs/figures/ with IONET_SCREENSHOTS=1).
+the heading in [0, 360), labelled axes that fit, and the track as CSV and GeoJSON downloads.
+Chromium's own virtual sensors then show which axis each rotationRate field is. Screenshots
+at 360 x 740 and 1280 x 820 are written to the test's folder (and to docs/figures/ with
+IONET_SCREENSHOTS=1).
 """
 
 from __future__ import annotations
 
 import asyncio
 import base64
+import io
+import json
 import math
 import os
 import shutil
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +30,8 @@ from browser import DevTools, chromium, needs_chromium
 from ionet_stack import ROOT, ionet_server
 from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_and_feed, w3c_events
 
+from ionet.pose_csv import COLUMNS, write_poses
+
 pytestmark = needs_chromium
 FIGURES = ROOT / "docs" / "figures"
 TITLES = ("x (m)", "y (m)")
@@ -35,7 +41,9 @@ VISIBLE_GUIDE = (
 )
 
 
-async def walk(devtools: str, base: str, events: list[list[float]], width: int) -> dict[str, Any]:
+async def walk(
+    devtools: str, base: str, events: list[list[float]], width: int, downloads: Path
+) -> dict[str, Any]:
     from websockets.asyncio.client import connect
 
     async with connect(devtools, max_size=None, proxy=None) as ws:
@@ -58,6 +66,9 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await dt.wait_for(
             "document.getElementById('s-status').textContent.startsWith('closed')", 60
         )
+        await dt.wait_for("!document.getElementById('dl-geojson').disabled", 10)
+        csv = await dt.download("dl-csv", downloads, f"ionet-phone-{width}-*.csv", 30)
+        geojson = await dt.download("dl-geojson", downloads, f"ionet-phone-{width}-*.geojson", 30)
         await dt.js("window.scrollTo(0, 0)")
         shot = await dt.call("Page.captureScreenshot", format="png")
         return {
@@ -83,6 +94,8 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
                 "   if (d[i] === 0x1f && d[i + 1] === 0x77 && d[i + 2] === 0xb4) n++;"
                 " return n; })()"
             ),
+            "csv": csv.read_text(),
+            "geojson": json.loads(geojson.read_text()),
             "png": base64.b64decode(shot["data"]),
         }
 
@@ -112,6 +125,23 @@ def assert_axes(plot: dict[str, Any]) -> None:
     assert slopes[0] > 0 > slopes[1] and math.isclose(slopes[0], -slopes[1], rel_tol=1e-6)
 
 
+async def server_csv(poses: list[dict[str, Any]]) -> str:
+    """What `ionet replay` would write for the same pose messages (service/ionet/pose_csv.py)."""
+
+    async def messages() -> AsyncIterator[dict[str, Any]]:
+        for p in poses:
+            yield p
+
+    out = io.StringIO()
+    await write_poses(messages(), out, "page")
+    return COLUMNS + "\n" + out.getvalue()
+
+
+def parsed(csv: str) -> list[list[Any]]:
+    header, *rows = (line.split(",") for line in csv.splitlines())
+    return [header, *([*map(float, r[:4]), r[4], int(r[5])] for r in rows)]
+
+
 @pytest.mark.parametrize(
     ("inverted", "width"), [(False, 360), (True, 1280)], ids=["w3c-360px", "inverted-1280px"]
 )
@@ -119,8 +149,11 @@ def test_phone_page_streams_motion_events_as_rest(
     tmp_path: Path, inverted: bool, width: int
 ) -> None:
     rows = recording()
+    (tmp_path / "downloads").mkdir()
     with ionet_server(tmp_path) as base, chromium(tmp_path) as devtools:
-        got = asyncio.run(walk(devtools, base, w3c_events(rows, inverted), width))
+        got = asyncio.run(
+            walk(devtools, base, w3c_events(rows, inverted), width, tmp_path / "downloads")
+        )
         sent_t = np.array(got["sent_t"])
         # Headless Chromium, having no sensors, also fires one event with null values: skipped.
         assert len(sent_t) == len(rows) and got["skipped"] <= 1, got["log"]
@@ -161,6 +194,16 @@ def test_phone_page_streams_motion_events_as_rest(
     # Labelled axes, and the whole plot (x labels included) on the first screen.
     assert_axes(got["plot"])
     assert got["plot"]["bottom"] <= got["plot"]["screen"], got["plot"]
+    # The downloads: the server's pose CSV columns and values, and the track as GeoJSON.
+    assert parsed(got["csv"]) == parsed(asyncio.run(server_csv(poses)))
+    (feature,) = got["geojson"]["features"]
+    assert got["geojson"]["type"] == "FeatureCollection" and feature["type"] == "Feature"
+    assert feature["geometry"] == {
+        "type": "LineString", "coordinates": [[q["x"], q["y"]] for q in poses]
+    }  # fmt: skip
+    props = feature["properties"]
+    assert props["device_id"] == f"phone-{width}" and props["t"] == [q["t"] for q in poses]
+    assert "local metric" in props["frame"] and "not longitude/latitude" in props["frame"]
 
 
 async def engine_rows(devtools: str, base: str) -> list[list[float]]:

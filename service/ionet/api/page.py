@@ -20,7 +20,16 @@ def web_dir() -> Path:
 
 
 WEB = web_dir()
-ASSETS = {"motion.js", "link.js", "watch.js", "replay.js", "rate.js", "track.js", "app.js"}
+ASSETS = {
+    "motion.js",
+    "link.js",
+    "watch.js",
+    "replay.js",
+    "rate.js",
+    "track.js",
+    "download.js",
+    "app.js",
+}
 
 router = APIRouter(include_in_schema=False)
 
