@@ -2,11 +2,11 @@
 // stream to the service, and the live track with attachment and latency.
 "use strict";
 
-const COLUMNS = ["t", "ax", "ay", "az", "gx", "gy", "gz"];
 const $ = (id) => document.getElementById(id);
 const state = { source: "phone", samples: null, link: null, watch: null, motion: null,
                 poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
-                wakeLock: null, timer: null, running: false };
+                rate: null, ticker: null, device: "", wakeLock: null, timer: null,
+                running: false };
 
 function defaultUrl() {
   const served = location.protocol.startsWith("http") && location.port !== "8080";
@@ -32,32 +32,18 @@ function setStatus(text) { $("s-status").textContent = text; }
 
 function showSource() {
   state.source = $("source").value;
-  for (const [box, source] of [["csv-box", "csv"], ["phone-box", "phone"], ["total-box", "csv"]])
+  for (const [box, source] of [["csv-box", "csv"], ["phone-box", "phone"], ["total-box", "csv"],
+                             ["hz-box", "phone"]])
     $(box).hidden = state.source !== source;
+  for (const guide of document.querySelectorAll("[data-guide]"))
+    guide.hidden = guide.dataset.guide !== state.source;
+  if (state.source !== "phone") $("sensor-warning").hidden = true;
   $("start").disabled = state.running || (state.source === "csv" && !state.samples);
   $("start").textContent = state.source === "watch" ? "Watch" : "Start";
 }
 $("source").addEventListener("change", showSource);
 
-// ---------------------------------------------------------------- a CSV in the wire layout
-function parseCsv(text) {
-  const lines = text.replace(/^\ufeff/, "").split(/\r?\n/).filter((l) => l.trim() !== "");
-  if (lines.length < 2) throw new Error("the CSV needs a header and at least one row");
-  const header = lines[0].split(",").map((h) => h.trim());
-  const missing = COLUMNS.filter((c) => !header.includes(c));
-  if (missing.length) throw new Error("header lacks " + missing.join(", ") +
-                                      "; expected " + COLUMNS.join(","));
-  const idx = COLUMNS.map((c) => header.indexOf(c));
-  return lines.slice(1).map((line, i) => {
-    const cells = line.split(",");
-    if (cells.length !== header.length)
-      throw new Error(`row ${i + 1} has ${cells.length} columns, the header ${header.length}`);
-    const row = idx.map((j) => Number(cells[j]));
-    if (row.some((v) => !Number.isFinite(v))) throw new Error(`row ${i + 1} is not numeric`);
-    return row;
-  });
-}
-
+// ---------------------------------------------------------------- a CSV file
 $("file").addEventListener("change", async () => {
   const f = $("file").files[0];
   if (!f) return;
@@ -110,18 +96,36 @@ function startMotion() {
     (rows) => state.link && state.link.push(rows),
     (info) => {
       const g = info.gravity.map((v) => v.toFixed(2)).join(", ");
-      $("s-frame").textContent = info.sign > 0 ? "as W3C (+g up)" : "inverted, corrected";
-      log(`gravity at start (${g}), |g| = ${info.norm.toFixed(2)} m/s²: ` +
-          (info.sign > 0 ? "W3C signs" : "signs inverted (iOS style): corrected"),
+      const found = info.sign > 0 ? "readings the right way up"
+        : "readings upside down (iPhone style), flipped";
+      $("s-frame").textContent = found;
+      log(`gravity at start (${g}), |g| = ${info.norm.toFixed(2)} m/s²: ${found}`,
           Math.abs(info.norm - 9.81) > 2 ? "err" : "");
     });
   window.addEventListener("devicemotion", onDeviceMotion);
   keepAwake();
-  setTimeout(() => {
-    if (state.running && state.motion && state.motion.events === 0)
-      log("no motion events yet: this browser or page gives no sensors (https needed)", "err");
-  }, 3000);
+  const motion = state.motion;
+  setTimeout(() => checkSensors(motion), SENSOR_CHECK_MS);
 }
+
+// No readings after a second (a laptop): say so, offer the replay, and end the empty stream.
+function checkSensors(motion) {
+  const problem = state.running && motion === state.motion && sensorProblem(motion);
+  if (!problem) return;
+  log(problem, "err");
+  $("s-frame").textContent = "no readings";
+  // Browsers give motion sensors only to secure pages: a phone on http:// gets none either.
+  $("sensor-text").textContent = problem + (window.isSecureContext ? " Open this page on a phone,"
+    : " Open this page over https (docs/phone.md),") + " or";
+  $("sensor-warning").hidden = false;
+  stopMotion();
+  state.link.stop("no motion sensors");
+}
+$("use-replay").addEventListener("click", () => {
+  $("source").value = "csv";
+  showSource();
+  $("file").click();
+});
 
 function stopMotion() {
   window.removeEventListener("devicemotion", onDeviceMotion);
@@ -131,8 +135,10 @@ function stopMotion() {
 
 // ---------------------------------------------------------------- the stream
 function resetTrack() {
-  Object.assign(state, { poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0 });
+  Object.assign(state, { poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
+                         rate: new RateMeter(performance.now()) });
   for (const id of ["s-sent", "s-poses"]) $(id).textContent = "0";
+  $("s-rate").textContent = "–";
   scheduleDraw();
 }
 
@@ -151,9 +157,13 @@ async function start() {
   localStorage.setItem("ionet.url", url);
   localStorage.setItem("ionet.device", device);
   resetTrack();
-  state.running = true;
+  $("sensor-warning").hidden = true;
+  Object.assign(state, { device, running: true, ticker: setInterval(showRate, 1000) });
   $("start").disabled = true; $("stop").disabled = false; $("source").disabled = true;
-  if (state.source === "watch") { startWatch(url, device, token, 0); return; }
+  if (state.source === "watch") {
+    state.watch = new Watch(url, device, token, { message: onMessage, status: setStatus, closed: onClosed });
+    return;
+  }
   const frameSize = state.source === "csv" ? Math.max(1, Math.min(1000, Number($("frame").value) || 10)) : 10;
   state.link = new Link(url, device, token, $("attachment").value, frameSize, {
     message: onMessage, status: setStatus, log, sent: onSent, closed: onClosed,
@@ -176,6 +186,7 @@ function onSent(rows) {
 
 function onClosed() {
   clearTimeout(state.timer);
+  clearInterval(state.ticker);
   stopMotion();
   state.running = false;
   $("stop").disabled = true; $("source").disabled = false;
@@ -202,7 +213,10 @@ function onMessage(msg) {
   } else if (msg.type === "session") {
     log(`device started session ${msg.session}`);
     state.poses = [];
-  } else if (msg.type !== "watching") {
+  } else if (msg.type === "watching") {
+    state.poses = [];
+    log(`watching ${msg.device_id}` + (msg.session ? ` (session ${msg.session})` : ": no session yet"));
+  } else {
     log(JSON.stringify(msg));
   }
 }
@@ -216,52 +230,36 @@ function onPose(p) {
   while (lo < hi) { const mid = (lo + hi) >> 1; if (f[mid].last < p.t) lo = mid + 1; else hi = mid; }
   if (f.length && f[lo].last >= p.t) state.latencies.push(now - f[lo].at);
   if (state.latencies.length > 50) state.latencies.shift();
-  const secs = (now - (state.startedAt || now)) / 1000;
+  state.rate.add(now);
   $("s-poses").textContent = state.poses.length;
-  $("s-rate").textContent = (state.poses.length / Math.max(secs, 1e-3)).toFixed(1);
+  showRate();
   const sorted = [...state.latencies].sort((a, b) => a - b);
   $("s-lat").textContent = sorted.length ? sorted[sorted.length >> 1].toFixed(1) : "–";
   $("s-pos").textContent = `${p.x.toFixed(2)}, ${p.y.toFixed(2)} m`;
-  $("s-psi").textContent = (p.psi * 180 / Math.PI).toFixed(0);
+  $("s-psi").textContent = headingDegrees(p.psi);
   $("s-att").textContent = p.attachment;
   // "still" while the motion detector holds the phone; a server without the flag: moving.
   $("s-state").textContent = p.moving === false ? "still" : "moving";
   scheduleDraw();
 }
 
-// ---------------------------------------------------------------- watching another device
-function startWatch(url, device, token, attempt) {
-  const ws = new WebSocket(socketUrl(url, "/v1/watch", device, token));
-  state.watch = ws;
-  setStatus("connecting");
-  ws.onopen = () => setStatus("watching " + device);
-  ws.onmessage = (ev) => {
-    const msg = JSON.parse(ev.data);
-    if (msg.type === "watching") {
-      attempt = 0;
-      state.poses = [];
-      log(`watching ${msg.device_id}` + (msg.session ? ` (session ${msg.session})` : ": no session yet"));
-    }
-    onMessage(msg);
-  };
-  ws.onclose = (ev) => {
-    if (!state.running || ev.code === 1008) {
-      setStatus(`closed (${ev.code}${ev.reason ? ": " + ev.reason : ""})`);
-      onClosed();
-      return;
-    }
-    const wait = BACKOFF_MS[Math.min(attempt, BACKOFF_MS.length - 1)];
-    setStatus(`offline, retrying in ${(wait / 1000).toFixed(1)} s`);
-    state.timer = setTimeout(() => state.running && startWatch(url, device, token, attempt + 1), wait);
-  };
+// Poses a second, refreshed also while none come (a watched device that stopped reads 0).
+function showRate() {
+  const rate = state.rate ? state.rate.perSecond(performance.now()) : null;
+  $("s-rate").textContent = rate === null ? "–" : rate.toFixed(1);
+}
+
+// psi is unwrapped (turns add up): the heading shown is in [0, 360).
+function headingDegrees(psi) {
+  const deg = Math.round(psi * 180 / Math.PI) % 360;
+  return deg < 0 ? deg + 360 : deg;
 }
 
 // ---------------------------------------------------------------- controls
 function stop() {
   clearTimeout(state.timer);
   if (state.source === "watch") {
-    state.running = false;
-    if (state.watch) state.watch.close(1000, "stopped by the user");
+    state.watch.stop();
   } else if (state.link) {
     // A phone's walk ends gracefully (every pose, then the summary); a replay just stops.
     stopMotion();
@@ -274,12 +272,24 @@ $("stop").addEventListener("click", stop);
 $("attachment").addEventListener("change", () => {
   if (state.link) state.link.setAttachment($("attachment").value);
 });
+// The track as the page holds it, named for the device it came from and the time.
+const trackName = (ext) =>
+  `ionet-${state.device}-${new Date().toISOString().slice(0, 19).replace(/:/g, "-")}.${ext}`;
+$("dl-csv").addEventListener("click", () =>
+  saveFile(trackName("csv"), "text/csv", trackCsv(state.poses)));
+$("dl-geojson").addEventListener("click", () =>
+  saveFile(trackName("geojson"), "application/geo+json", trackGeoJson(state.poses, state.device)));
 
 let drawPending = false;
 function scheduleDraw() {
   if (!drawPending) {
     drawPending = true;
-    requestAnimationFrame(() => { drawPending = false; drawTrack($("plot"), state.poses); });
+    requestAnimationFrame(() => {
+      drawPending = false;
+      drawTrack($("plot"), state.poses);
+      $("dl-csv").disabled = state.poses.length < 1;
+      $("dl-geojson").disabled = state.poses.length < 2;  // a LineString needs two positions
+    });
   }
 }
 $("legend").innerHTML = Object.entries(COLORS)

@@ -2,19 +2,24 @@
 
 Synthetic `DeviceMotionEvent`s built from a real recording (W3C fields: m/s^2 with gravity,
 rotation rates in deg/s; once in the W3C sign convention, once inverted as iOS reports it)
-are dispatched into the page after its Start tap; the page must check the sign from
-gravity, stream them, and show the poses REST gives for the same samples. Chromium's own
-virtual sensors then show which axis each rotationRate field is. Screenshots at 360 and
-1280 px are written to the test's folder (and to docs/figures/ with IONET_SCREENSHOTS=1).
+are dispatched into the page from its Start tap on; the page must check the sign from
+gravity, stream them, and show the poses REST gives for the same samples, with its guide,
+the heading in [0, 360), labelled axes that fit, and the track as CSV and GeoJSON downloads.
+Chromium's own virtual sensors then show which axis each rotationRate field is. Screenshots
+at 360 x 740 and 1280 x 820 are written to the test's folder (and to docs/figures/ with
+IONET_SCREENSHOTS=1).
 """
 
 from __future__ import annotations
 
 import asyncio
 import base64
+import io
 import json
+import math
 import os
 import shutil
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
@@ -23,61 +28,22 @@ import numpy as np
 import pytest
 from browser import DevTools, chromium, needs_chromium
 from ionet_stack import ROOT, ionet_server
+from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_and_feed, w3c_events
+
+from ionet.pose_csv import COLUMNS, write_poses
 
 pytestmark = needs_chromium
-SECONDS = 12.0
-PERIOD_MS = 10  # one event every ~10 ms (timers are irregular: the resampler handles it)
 FIGURES = ROOT / "docs" / "figures"
-DATA = Path(os.environ.get("IONET_DATA", ROOT.parent / "shared" / "datasets"))
+TITLES = ("x (m)", "y (m)")
+VISIBLE_GUIDE = (
+    "[...document.querySelectorAll('[data-guide]')].filter((e) => !e.hidden)"
+    ".map((e) => [e.innerText, e.getBoundingClientRect().bottom])"
+)
 
 
-def recording() -> np.ndarray:
-    """Rows [t, ax..gz] of a real OxIOD walk (a synthetic one without ../shared)."""
-    n = round(SECONDS * 100)
-    path = DATA / "oxiod/handheld/data1/syn/imu4.csv"
-    if path.is_file():
-        from ionet.core.readers import load_recording
-
-        rec = load_recording(path)
-        return np.column_stack([rec.t, rec.imu])[:n]
-    from ionet.core.synthetic import synthesize
-
-    rec = synthesize("handheld", SECONDS + 1, seed=7)
-    return np.column_stack([rec.t, rec.imu])[:n]
-
-
-def w3c_events(rows: np.ndarray, inverted: bool) -> list[list[float]]:
-    """[x, y, z, alpha, beta, gamma] per event: accelerationIncludingGravity and rotationRate."""
-    acc = -rows[:, 1:4] if inverted else rows[:, 1:4]
-    return np.column_stack([acc, np.degrees(rows[:, 4:7])]).tolist()
-
-
-FEED = """
-window.fed = 0;
-DeviceMotionEvent.requestPermission = async () => { window.asked = true; return "granted"; };
-window.feed = (events, period) => {
-  const id = setInterval(() => {
-    if (window.fed >= events.length) { clearInterval(id); return; }
-    const e = events[window.fed++];
-    window.dispatchEvent(new DeviceMotionEvent("devicemotion", {
-      accelerationIncludingGravity: { x: e[0], y: e[1], z: e[2] },
-      rotationRate: { alpha: e[3], beta: e[4], gamma: e[5] }, interval: period }));
-  }, period);
-};
-"""
-
-
-async def open_page(dt: DevTools, base: str, width: int) -> None:
-    await dt.call("Page.enable")
-    await dt.call(
-        "Emulation.setDeviceMetricsOverride",
-        width=width, height=780 if width < 800 else 820, deviceScaleFactor=1, mobile=width < 800,
-    )  # fmt: skip
-    await dt.call("Page.navigate", url=base + "/")
-    await dt.wait_for("document.readyState === 'complete' && typeof state === 'object'", 15)
-
-
-async def walk(devtools: str, base: str, events: list[list[float]], width: int) -> dict[str, Any]:
+async def walk(
+    devtools: str, base: str, events: list[list[float]], width: int, downloads: Path
+) -> dict[str, Any]:
     from websockets.asyncio.client import connect
 
     async with connect(devtools, max_size=None, proxy=None) as ws:
@@ -85,9 +51,8 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await open_page(dt, base, width)
         await dt.js(FEED + f"document.getElementById('device').value = 'phone-{width}';")
         assert await dt.js("document.getElementById('source').value") == "phone"
-        await dt.js("document.getElementById('start').click()")
-        await dt.wait_for("document.getElementById('s-status').textContent === 'streaming'", 15)
-        await dt.js(f"window.feed({json.dumps(events)}, {PERIOD_MS})")
+        guide = await dt.js(VISIBLE_GUIDE)
+        await dt.js(start_and_feed(events))
         await dt.wait_for(
             f"window.fed === {len(events)}"
             " && state.sent + state.motion.skipped === state.motion.events",
@@ -101,16 +66,27 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
         await dt.wait_for(
             "document.getElementById('s-status').textContent.startsWith('closed')", 60
         )
+        await dt.wait_for("!document.getElementById('dl-geojson').disabled", 10)
+        csv = await dt.download("dl-csv", downloads, f"ionet-phone-{width}-*.csv", 30)
+        geojson = await dt.download("dl-geojson", downloads, f"ionet-phone-{width}-*.geojson", 30)
+        await dt.js("window.scrollTo(0, 0)")
         shot = await dt.call("Page.captureScreenshot", format="png")
         return {
             "asked": await dt.js("window.asked === true"),
+            "guide": guide,
             "status": await dt.js("document.getElementById('s-status').textContent"),
             "frame": await dt.js("document.getElementById('s-frame').textContent"),
+            "heading": await dt.js("document.getElementById('s-psi').textContent"),
             "sent_t": await dt.js("state.sentT"),
             "skipped": await dt.js("state.motion ? state.motion.skipped : -1"),
             "poses": await dt.js("state.poses"),
             "log": await dt.js("document.getElementById('log').innerText"),
             "overflow": await dt.js("document.documentElement.scrollWidth - innerWidth"),
+            "plot": await dt.js(
+                "(() => { const c = document.getElementById('plot'), r = c.getBoundingClientRect();"
+                " return {w: c.clientWidth, h: c.clientHeight, bottom: r.bottom,"
+                " screen: innerHeight, labels: drawTrack(c, state.poses)}; })()"
+            ),
             "painted": await dt.js(
                 "(() => { const c = document.getElementById('plot');"
                 " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;"
@@ -118,8 +94,52 @@ async def walk(devtools: str, base: str, events: list[list[float]], width: int) 
                 "   if (d[i] === 0x1f && d[i + 1] === 0x77 && d[i + 2] === 0xb4) n++;"
                 " return n; })()"
             ),
+            "csv": csv.read_text(),
+            "geojson": json.loads(geojson.read_text()),
             "png": base64.b64decode(shot["data"]),
         }
+
+
+def assert_axes(plot: dict[str, Any]) -> None:
+    """Both axes labelled, every label whole inside the canvas, none overlapping, and the
+    numbers where they belong: linear in position, the same metres a pixel on both axes."""
+    labels, w, h = plot["labels"], plot["w"], plot["h"]
+    assert sorted(b["text"] for b in labels if b["text"] in TITLES) == list(TITLES), labels
+    for b in labels:
+        assert 0 <= b["x0"] < b["x1"] <= w and 0 <= b["y0"] < b["y1"] <= h, (b, w, h)
+    for i, a in enumerate(labels):
+        for b in labels[i + 1 :]:
+            apart_x = a["x1"] <= b["x0"] or b["x1"] <= a["x0"]
+            assert apart_x or a["y1"] <= b["y0"] or b["y1"] <= a["y0"], (a, b)
+    ticks = [b for b in labels if b["text"] not in TITLES]
+    bottom = max(b["y0"] for b in ticks)
+    slopes = []
+    for along_x in (True, False):
+        row = [b for b in ticks if (b["y0"] == bottom) == along_x]
+        assert len(row) >= 3, (along_x, labels)
+        value = np.array([float(b["text"]) for b in row])
+        centre = np.array([(b["x0"] + b["x1"] if along_x else b["y0"] + b["y1"]) / 2 for b in row])
+        slope, offset = np.polyfit(value, centre, 1)
+        assert np.abs(slope * value + offset - centre).max() < 0.5, row
+        slopes.append(slope)
+    assert slopes[0] > 0 > slopes[1] and math.isclose(slopes[0], -slopes[1], rel_tol=1e-6)
+
+
+async def server_csv(poses: list[dict[str, Any]]) -> str:
+    """What `ionet replay` would write for the same pose messages (service/ionet/pose_csv.py)."""
+
+    async def messages() -> AsyncIterator[dict[str, Any]]:
+        for p in poses:
+            yield p
+
+    out = io.StringIO()
+    await write_poses(messages(), out, "page")
+    return COLUMNS + "\n" + out.getvalue()
+
+
+def parsed(csv: str) -> list[list[Any]]:
+    header, *rows = (line.split(",") for line in csv.splitlines())
+    return [header, *([*map(float, r[:4]), r[4], int(r[5])] for r in rows)]
 
 
 @pytest.mark.parametrize(
@@ -129,8 +149,11 @@ def test_phone_page_streams_motion_events_as_rest(
     tmp_path: Path, inverted: bool, width: int
 ) -> None:
     rows = recording()
+    (tmp_path / "downloads").mkdir()
     with ionet_server(tmp_path) as base, chromium(tmp_path) as devtools:
-        got = asyncio.run(walk(devtools, base, w3c_events(rows, inverted), width))
+        got = asyncio.run(
+            walk(devtools, base, w3c_events(rows, inverted), width, tmp_path / "downloads")
+        )
         sent_t = np.array(got["sent_t"])
         # Headless Chromium, having no sensors, also fires one event with null values: skipped.
         assert len(sent_t) == len(rows) and got["skipped"] <= 1, got["log"]
@@ -146,7 +169,9 @@ def test_phone_page_streams_motion_events_as_rest(
     if os.environ.get("IONET_SCREENSHOTS") == "1":
         shutil.copy(tmp_path / name, FIGURES / name)
     assert got["asked"], "DeviceMotionEvent.requestPermission was not asked in the tap"
-    assert got["frame"] == ("inverted, corrected" if inverted else "as W3C (+g up)")
+    assert got["frame"] == (
+        "readings upside down (iPhone style), flipped" if inverted else "readings the right way up"
+    )
     assert got["status"].startswith("closed (1000"), got["log"]
     assert "error" not in got["log"].replace("WebSocket error", "!"), got["log"]
     poses = got["poses"]
@@ -160,6 +185,25 @@ def test_phone_page_streams_motion_events_as_rest(
     assert [q["attachment"] for q in poses] == [q["attachment"] for q in want]
     assert got["overflow"] <= 0, f"the page is wider than {width} px"
     assert got["painted"] > 50, "no handheld-coloured track on the canvas"
+    # The guide, on the first screen before Start.
+    ((guide, guide_bottom),) = got["guide"]
+    assert all(word in guide for word in ("upright", "Start", "walk")), guide
+    assert guide_bottom <= got["plot"]["screen"]
+    # The heading in [0, 360), from the last pose's unwrapped psi.
+    assert got["heading"] == str(math.floor(math.degrees(poses[-1]["psi"]) + 0.5) % 360)
+    # Labelled axes, and the whole plot (x labels included) on the first screen.
+    assert_axes(got["plot"])
+    assert got["plot"]["bottom"] <= got["plot"]["screen"], got["plot"]
+    # The downloads: the server's pose CSV columns and values, and the track as GeoJSON.
+    assert parsed(got["csv"]) == parsed(asyncio.run(server_csv(poses)))
+    (feature,) = got["geojson"]["features"]
+    assert got["geojson"]["type"] == "FeatureCollection" and feature["type"] == "Feature"
+    assert feature["geometry"] == {
+        "type": "LineString", "coordinates": [[q["x"], q["y"]] for q in poses]
+    }  # fmt: skip
+    props = feature["properties"]
+    assert props["device_id"] == f"phone-{width}" and props["t"] == [q["t"] for q in poses]
+    assert "local metric" in props["frame"] and "not longitude/latitude" in props["frame"]
 
 
 async def engine_rows(devtools: str, base: str) -> list[list[float]]:
@@ -203,9 +247,7 @@ async def dropped_walk(devtools: str, base: str, events: list[list[float]]) -> d
         dt = DevTools(ws)
         await open_page(dt, base, 360)
         await dt.js(FEED + "document.getElementById('device').value = 'phone-drop';")
-        await dt.js("document.getElementById('start').click()")
-        await dt.wait_for("document.getElementById('s-status').textContent === 'streaming'", 15)
-        await dt.js(f"window.feed({json.dumps(events)}, {PERIOD_MS})")
+        await dt.js(start_and_feed(events))
         await dt.wait_for("state.poses.length >= 10", 30)
         before = await dt.js("state.poses.length")
         await dt.js("state.link.ws.close(4000, 'network lost')")  # as a dropped connection
@@ -241,21 +283,7 @@ def test_phone_page_reconnects_and_carries_on(tmp_path: Path) -> None:
     assert float(np.linalg.norm(np.diff(xy, axis=0), axis=1).max()) < 0.5
 
 
-def sensor_logger_pushes(rows: np.ndarray, device: str) -> list[dict[str, Any]]:
-    """1 s Sensor Logger pushes (Android convention, total acceleration) of `rows`."""
-    ns = 1_765_800_000_000_000_000 + np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
-    out = []
-    for i, lo in enumerate(range(0, len(rows), 100)):
-        payload = [
-            {"name": name, "time": int(t), "values": dict(zip("xyz", v, strict=True))}
-            for name, cols in (("totalacceleration", slice(1, 4)), ("gyroscope", slice(4, 7)))
-            for t, v in zip(ns[lo : lo + 100], rows[lo : lo + 100, cols].tolist(), strict=True)
-        ]
-        out.append({"messageId": i, "sessionId": "s1", "deviceId": device, "payload": payload})
-    return out
-
-
-async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list, list]:
+async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list, list, list]:
     from websockets.asyncio.client import connect
 
     async with connect(devtools, max_size=None, proxy=None) as ws:
@@ -265,8 +293,9 @@ async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list
             "const s = document.getElementById('source'); s.value = 'watch';"
             "s.dispatchEvent(new Event('change'));"
             "document.getElementById('device').value = 'logger-1';"
-            "document.getElementById('start').click()"
         )
+        guide = await dt.js(VISIBLE_GUIDE)
+        await dt.js("document.getElementById('start').click()")
         await dt.wait_for(
             "document.getElementById('s-status').textContent === 'watching logger-1'", 15
         )
@@ -276,12 +305,14 @@ async def watch_pushed(devtools: str, base: str, rows: np.ndarray) -> tuple[list
             expected = (len(rows) - 1) // 10
             await dt.wait_for(f"state.poses.length >= {expected}", 30, "state.poses.length")
             logged = (await http.get("/v1/devices/logger-1/poses")).json()["poses"]
-        return list(await dt.js("state.poses")), logged
+        return list(await dt.js("state.poses")), logged, guide
 
 
 def test_phone_page_watches_a_device_fed_by_sensor_logger(tmp_path: Path) -> None:
     rows = recording()[:600]
     with ionet_server(tmp_path) as base, chromium(tmp_path) as devtools:
-        watched, logged = asyncio.run(watch_pushed(devtools, base, rows))
+        watched, logged, guide = asyncio.run(watch_pushed(devtools, base, rows))
+    ((text, _),) = guide
+    assert "device id" in text and "Watch" in text, text
     assert len(watched) == len(logged) == (len(rows) - 1) // 10
     assert watched == [{"type": "pose", **p} for p in logged]
