@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from ionet import __version__
 from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
 
 # Imported lazily so `ionet serve` never loads torch and `ionet train` never loads the web stack;
-# the line beside each is what the top-level help shows.
+# the line beside each is what the top-level help shows. No module here imports torch at the
+# top: every --help works without the train extra.
 COMMANDS = {
     "serve": ("ionet.api.command", "run the streaming (WebSocket) and REST service"),
     "token": ("ionet.api.token_command", "print a signed access token for one device"),
@@ -25,8 +26,30 @@ COMMANDS = {
 }
 
 
+class DefaultsShown(argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's help ends with "(default: X)", unless it says its default in words (an
+    unset one: "(default: stdout)") or has none worth saying (a flag, an empty list)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        unset = action.default is None or action.default == [] or action.nargs == 0
+        if "(default" in text or unset:
+            return text
+        return super()._get_help_string(action)
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        # Paragraphs of a description (a module docstring's) stay apart.
+        fill = super()._fill_text
+        return "\n\n".join(fill(p, width, indent) for p in text.split("\n\n"))
+
+
 class Parser(argparse.ArgumentParser):
     """Usage mistakes as one line on stderr (what was wrong, where to read more), exit 2."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        # Every command's parser is a Parser (add_subparsers makes its own class's).
+        kwargs.setdefault("formatter_class", DefaultsShown)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
@@ -47,13 +70,7 @@ def build_parser(argv: list[str]) -> Parser:
     chosen = chosen_command(argv)
     for name, (module, summary) in COMMANDS.items():
         if name == chosen:
-            try:
-                command = importlib.import_module(module)
-            except ModuleNotFoundError as err:
-                if err.name != "torch":
-                    raise
-                raise CommandError(NEEDS_TRAIN_EXTRA) from None
-            command.register(sub)
+            importlib.import_module(module).register(sub)
         else:
             sub.add_parser(name, help=summary)
     return parser
@@ -63,7 +80,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         args = build_parser(argv).parse_args(argv)
-        return int(args.run(args) or 0)
+        try:
+            return int(args.run(args) or 0)
+        except ModuleNotFoundError as err:  # what training commands import as they start
+            if err.name != "torch":
+                raise
+            raise CommandError(NEEDS_TRAIN_EXTRA) from None
     except CommandError as err:
         print(f"ionet {chosen_command(argv)}: error: {err}", file=sys.stderr)
         return 1

@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--url",
         type=ws_url,
         default="ws://127.0.0.1:8000",
-        help="service base or stream URL, ws:// or wss:// (default %(default)s)",
+        help="service base or stream URL, ws:// or wss://",
     )
     p.add_argument("--data", type=Path, required=True, help="a recording or a folder of them")
     p.add_argument("--realtime", action="store_true", help="pace frames by the device clock")
@@ -69,9 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--attachment",
         choices=["auto", *ATTACHMENTS],
         default="auto",
-        help="detect the attachment (auto, the default) or fix it",
+        help="detect the attachment (auto) or fix it",
     )
-    p.add_argument("--frame", type=positive, default=10, help="samples per frame (default 10)")
+    p.add_argument("--frame", type=positive, default=10, help="samples per frame")
     p.add_argument("--out", type=Path, help="CSV file for the poses (default: stdout)")
     p.add_argument(
         "--device-id",

@@ -105,8 +105,8 @@ def test_summary_ratios_and_intervals() -> None:
 
 
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:
+    from ionet.training.config import TrainConfig
     from ionet.training.crossval import run_fold
-    from ionet.training.train import TrainConfig
 
     cfg = TrainConfig(attachment="joint", network="stride", epochs=1, train_stride=400, threads=1)
     got = run_fold(cfg, data_root, tmp_path, 2, retrain=False)

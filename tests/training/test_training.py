@@ -17,6 +17,7 @@ from ionet.core.metrics import ate, compare  # noqa: E402
 from ionet.core.motion import MotionDetector  # noqa: E402
 from ionet.core.readers import find_recordings  # noqa: E402
 from ionet.core.synthetic import synthesize  # noqa: E402
+from ionet.training.config import TrainConfig  # noqa: E402
 from ionet.training.data import (  # noqa: E402
     Augment,
     Sampler,
@@ -32,7 +33,7 @@ from ionet.training.export import (  # noqa: E402
     quantize_int8,
 )
 from ionet.training.model import IONet  # noqa: E402
-from ionet.training.train import TrainConfig, fit, load_checkpoint, loss_fn  # noqa: E402
+from ionet.training.train import fit, load_checkpoint, loss_fn  # noqa: E402
 
 pytestmark = pytest.mark.torch
 torch.set_num_threads(1)

@@ -82,8 +82,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Run the service. Every setting can also be given as IONET_<NAME> in the "
         "environment (e.g. IONET_BATCH_SIZE=64); see ionet/api/settings.py.",
     )
-    parser.add_argument("--host", help="bind address (default 127.0.0.1, or IONET_HOST)")
-    parser.add_argument("--port", type=port, help="TCP port (default 8000, or IONET_PORT)")
+    parser.add_argument("--host", help="bind address (default: IONET_HOST, else 127.0.0.1)")
+    parser.add_argument("--port", type=port, help="TCP port (default: IONET_PORT, else 8000)")
     parser.add_argument(
         "--models",
         type=Path,

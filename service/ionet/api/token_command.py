@@ -21,11 +21,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "header.",
     )
     parser.add_argument("--device", required=True, help="the device id the token is bound to")
-    parser.add_argument("--ttl", type=float, default=86400.0, help="lifetime [s] (default 1 day)")
+    parser.add_argument("--ttl", type=float, default=86400.0, help="lifetime [s]; a day is 86400")
     parser.add_argument(
         "--scope",
         default=",".join(Scope),
-        help=f"comma-separated, of {','.join(Scope)} (default all)",
+        help="comma-separated scopes",
     )
     parser.set_defaults(run=run)
 

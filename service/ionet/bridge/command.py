@@ -33,13 +33,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "bridge",
         help="stream a phone app's sensors (SensorServer) to the service",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("app", choices=["sensorserver"], help="the app on the phone")
     p.add_argument("phone", help="the app's address, e.g. ws://192.168.1.30:8080")
     p.add_argument("--url", default="ws://127.0.0.1:8000", help="the ionet service")
     p.add_argument("--device-id", default="sensorserver", help="device id at the service")
-    p.add_argument("--attachment", default="auto", help='"auto" (default) or an attachment')
+    p.add_argument("--attachment", default="auto", help="auto (detect it) or an attachment")
     p.add_argument("--out", help="CSV file for the poses (default: stdout)")
     p.add_argument(
         "--token",

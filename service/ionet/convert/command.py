@@ -26,7 +26,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "convert",
         help="turn an OxIOD, ADVIO, RIDI or Sensor Logger recording into the wire CSV",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("source", type=Path, help="recording file or folder (or a .zip export)")
     p.add_argument("-o", "--out", default="-", help="output CSV (default: stdout)")

@@ -43,13 +43,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--method",
         type=parse_methods,
         default=parse_methods(DEFAULT_METHODS),
-        help=f"comma-separated, of {','.join(method_names())} (default {DEFAULT_METHODS})",
+        help=f"comma-separated, of {','.join(method_names())} (default: {DEFAULT_METHODS})",
     )
     p.add_argument(
         "--data",
         type=Path,
         default=DEFAULT_DATA,
-        help="dataset folder, one recording, or a CSV/JSON file (default %(default)s)",
+        help="dataset folder, one recording, or a CSV/JSON file",
     )
     p.add_argument(
         "--synthetic",

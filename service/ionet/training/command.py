@@ -10,9 +10,8 @@ from ionet.cli_errors import CommandError
 from ionet.core.features import FRAMES, HEADINGS
 from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS
+from ionet.training.config import NETWORKS, TrainConfig
 from ionet.training.data import JOINT, LABEL_KINDS, SOURCES
-from ionet.training.model import NETWORKS
-from ionet.training.train import TrainConfig
 
 D = TrainConfig()  # the options' defaults are the config's: one source
 # The options that are TrainConfig fields of the same name.
@@ -26,15 +25,13 @@ CONFIG_OPTIONS = (
 
 def add_shape_options(p: argparse.ArgumentParser) -> None:
     """The network's size: LSTM units, and for `stride` its embedding and chunk."""
-    p.add_argument("--hidden", type=int, default=D.hidden, help="LSTM units (%(default)s)")
-    p.add_argument(
-        "--embed", type=int, default=D.embed, help="stride network: embedding (%(default)s)"
-    )
+    p.add_argument("--hidden", type=int, default=D.hidden, help="LSTM units")
+    p.add_argument("--embed", type=int, default=D.embed, help="stride network: embedding")
     p.add_argument(
         "--chunk",
         type=int,
         default=D.chunk,
-        help="stride network: samples per embedding, a divisor of 200 (%(default)s)",
+        help="stride network: samples per embedding, a divisor of 200",
     )
 
 
@@ -55,27 +52,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--attachment",
         choices=[*ATTACHMENTS, JOINT],
         default=D.attachment,
-        help="whose recordings to train on; joint: all of them (default %(default)s)",
+        help="whose recordings to train on; joint: all of them",
     )
     p.add_argument(
         "--sources",
         default=",".join(D.sources),
-        help=f"comma-separated datasets to use, of {SOURCES}",
+        help=f"comma-separated datasets to use, of {','.join(SOURCES)}",
     )
-    p.add_argument(
-        "--frame", choices=FRAMES, default=D.frame, help="input frame (default %(default)s)"
-    )
+    p.add_argument("--frame", choices=FRAMES, default=D.frame, help="input frame")
     p.add_argument(
         "--heading",
         choices=HEADINGS,
         default=D.heading,
-        help="heading formulation of the labels (default %(default)s)",
+        help="heading formulation of the labels",
     )
     p.add_argument(
         "--labels",
         choices=LABEL_KINDS,
         default=D.labels,
-        help="ground-truth labels (default %(default)s)",
+        help="ground-truth labels",
     )
     p.add_argument(
         "--augment",
@@ -95,38 +90,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="ionet: the paper's Bi-LSTM over 200 samples; stride: over 20 stride embeddings",
     )
     add_shape_options(p)
-    p.add_argument("--epochs", type=int, default=D.epochs, help="most epochs (default %(default)s)")
+    p.add_argument("--epochs", type=int, default=D.epochs, help="most epochs")
     p.add_argument(
         "--patience",
         type=int,
         default=D.patience,
-        help="stop after this many epochs without a better val loss (default %(default)s)",
+        help="stop after this many epochs without a better val loss",
     )
     p.add_argument("--max-minutes", type=float, default=D.max_minutes, help="stop after this long")
-    p.add_argument("--batch", type=int, default=D.batch, help="windows per step (%(default)s)")
+    p.add_argument("--batch", type=int, default=D.batch, help="windows per step")
     p.add_argument(
         "--train-stride",
         type=int,
         default=D.train_stride,
         help="samples between training windows per epoch (random phase)",
     )
-    p.add_argument(
-        "--lr", type=float, default=D.lr, help="Adam learning rate (default %(default)s)"
-    )
+    p.add_argument("--lr", type=float, default=D.lr, help="Adam learning rate")
     p.add_argument(
         "--kappa",
         type=float,
         default=D.kappa,
-        help="weight of the heading term in the loss (default %(default)s)",
+        help="weight of the heading term in the loss",
     )
-    p.add_argument("--dropout", type=float, default=D.dropout, help="LSTM dropout (%(default)s)")
+    p.add_argument("--dropout", type=float, default=D.dropout, help="LSTM dropout")
     p.add_argument(
         "--weight-decay",
         type=float,
         default=D.weight_decay,
-        help="AdamW's decoupled weight decay (default %(default)s)",
+        help="AdamW's decoupled weight decay",
     )
-    p.add_argument("--seed", type=int, default=D.seed, help="random seed (default %(default)s)")
+    p.add_argument("--seed", type=int, default=D.seed, help="random seed")
     p.add_argument("--threads", type=int, default=D.threads, help="torch CPU threads")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bar (logs only)")
     p.set_defaults(run=run)

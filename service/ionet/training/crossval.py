@@ -34,8 +34,9 @@ from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
 from ionet.core.stops import Method, device_stills, rest_effect, still_drift
 from ionet.core.tracker import track
+from ionet.training.config import TrainConfig
 from ionet.training.crossval_report import ADDONS
-from ionet.training.train import CHECKPOINT, TrainConfig, fit
+from ionet.training.train import CHECKPOINT, fit
 
 log = logging.getLogger("ionet.crossval")
 MODEL_NAME = "fold-joint"

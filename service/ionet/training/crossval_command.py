@@ -14,6 +14,7 @@ from ionet.cli_errors import CommandError
 from ionet.core.folds import load_folds
 from ionet.core.readers import DEFAULT_DATA
 from ionet.training.command import add_shape_options
+from ionet.training.config import NETWORKS, TrainConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,18 +25,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "trained on the other folds (the next fold for early stopping) and the held-out "
         "recordings are scored through the serving path.",
     )
-    p.add_argument(
-        "--data", type=Path, default=DEFAULT_DATA, help="datasets root (default %(default)s)"
-    )
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="datasets root")
     p.add_argument("--out", type=Path, required=True, help="folder for fold runs and tables")
     p.add_argument("--folds", default="all", help="comma-separated fold numbers, or all")
     p.add_argument("--jobs", type=int, default=2, help="folds trained side by side")
     p.add_argument("--retrain", action="store_true", help="train even where a fold has a model")
     p.add_argument(
         "--network",
-        choices=("ionet", "stride"),
+        choices=NETWORKS,
         default="stride",
-        help="as `ionet train --network` (default %(default)s)",
+        help="as `ionet train --network`",
     )
     add_shape_options(p)
     p.add_argument("--augment", default="all", help="as `ionet train --augment`")
@@ -61,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
         summarise,
     )
     from ionet.training.data import JOINT
-    from ionet.training.train import TrainConfig
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     if not args.data.is_dir():

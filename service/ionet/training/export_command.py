@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import importlib.util
 import json
 import logging
 import platform
@@ -21,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
+from ionet.cli_errors import CommandError
 from ionet.core.bias import GyroBiasParams
 from ionet.core.features import FeatureSpec
 from ionet.core.integrate import integrate
@@ -89,13 +88,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--out",
         type=Path,
         default=Path("models"),
-        help="model folder to (re)write: its *.onnx files are replaced (default %(default)s)",
+        help="model folder to (re)write: its *.onnx files are replaced",
     )
     p.add_argument(
         "--data",
         type=Path,
         default=DEFAULT_DATA,
-        help="datasets root for the val/test scores (default %(default)s)",
+        help="datasets root for the val/test scores",
     )
     p.add_argument(
         "--default",
@@ -125,7 +124,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=["auto", "fp32", "int8"],
         default="auto",
         help="default precision of the manifest; auto: int8 if within "
-        f"{INT8_ATE_TOLERANCE * 100:g} %% of fp32's val ATE (default %(default)s)",
+        f"{INT8_ATE_TOLERANCE * 100:g} %% of fp32's val ATE",
     )
     p.add_argument("--eval", default="val,test", help="splits to score through onnxruntime")
     p.set_defaults(run=run)
@@ -213,9 +212,8 @@ def stream_vs_batch(model: OdometryModel, track: Track) -> float:
 
 
 def check_inputs(args: argparse.Namespace) -> None:
-    """Every named run exists (checked before --out is touched) and torch is installed."""
-    if importlib.util.find_spec("torch") is None:
-        raise CommandError(f"ionet export {NEEDS_TRAIN_EXTRA}")
+    """Every named run exists (checked before --out is touched); without torch this import
+    fails first, and `ionet` names the train extra."""
     from ionet.training import classifier, train
 
     for text in [*args.model, *args.reference]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-NETWORKS: tuple[str, ...] = ("ionet", "stride")
+from ionet.training.config import NETWORKS
 
 
 class IONet(nn.Module):
