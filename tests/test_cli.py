@@ -88,6 +88,27 @@ def test_evaluate_of_a_malformed_csv(bad_csv: Path) -> None:
     assert_one_line_error(done, str(bad_csv), "t,ax,ay,az,gx,gy,gz")
 
 
+def test_a_bad_value_is_placed_as_a_spreadsheet_shows_it(tmp_path: Path) -> None:
+    path = tmp_path / "walk.csv"
+    path.write_text(GOOD_CSV.replace("\n0.02,0,0,9.81", "\n0.02,zero,0,9.81"))
+    done = ionet("evaluate", "--method", "still", "--data", str(path))
+    line = assert_one_line_error(done, str(path))
+    assert line.endswith("row 4, column 2 (ax): 'zero' is not a number"), line
+
+
+def test_bridge_with_no_phone_listening_says_what_to_check(tmp_path: Path) -> None:
+    out = tmp_path / "poses.csv"
+    phone = f"ws://127.0.0.1:{closed_port()}"
+    for extra in ([], ["--out", str(out)]):
+        done = ionet("bridge", "sensorserver", phone, "--url", f"ws://127.0.0.1:{closed_port()}",
+                     *extra)  # fmt: skip
+        line = assert_one_line_error(done, phone, "Connection refused", "docs/phone.md")
+        assert line.startswith("ionet bridge: error: cannot reach SensorServer"), line
+        assert "address and port" in line
+        assert done.stdout == ""  # nothing before the error, not even the CSV header
+    assert not out.exists()
+
+
 def test_evaluate_with_missing_data_fails_instead_of_going_synthetic(tmp_path: Path) -> None:
     done = ionet("evaluate", "--method", "still", "--data", str(tmp_path / "absent"))
     assert_one_line_error(done, "absent", "does not exist", "--synthetic")

@@ -18,6 +18,16 @@ class CommandError(Exception):
 NEEDS_TRAIN_EXTRA = "needs the train extra: pip install -e '.[train]' in the ionet checkout"
 
 
+def refusal_hint(code: str) -> str:
+    """What to do about a stream the service refused for its token (`ionet replay`, `ionet
+    bridge`), after the refusal's own text; empty for other refusals."""
+    if code in ("no_token", "bad_token", "token_expired"):
+        return " (give --token or set IONET_TOKEN: `ionet token --device ID --scope stream`)"
+    if code == "wrong_device":
+        return " (a token is for one device: give its id as --device-id)"
+    return ""
+
+
 def read_recordings(path: Path) -> list[Recording]:
     """`find_recordings(path)`, with a missing path or an unreadable file as a CommandError."""
     from ionet.core.readers import find_recordings

@@ -15,7 +15,7 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from ionet.cli_errors import CommandError, read_recordings
+from ionet.cli_errors import CommandError, read_recordings, refusal_hint
 from ionet.core.recording import ATTACHMENTS
 from ionet.pose_csv import COLUMNS, write_poses
 
@@ -146,15 +146,6 @@ async def with_progress(
         yield msg
 
 
-def _hint(err: StreamRefused) -> str:
-    """What to do about a refused token."""
-    if err.code in ("no_token", "bad_token", "token_expired"):
-        return " (give --token or set IONET_TOKEN: `ionet token --device ID --scope stream`)"
-    if err.code == "wrong_device":
-        return " (a token is for one device: give its id as --device-id)"
-    return ""
-
-
 def run(args: argparse.Namespace) -> int:
     recordings = read_recordings(args.data)
     out = args.out.open("w") if args.out else sys.stdout
@@ -168,7 +159,9 @@ def run(args: argparse.Namespace) -> int:
                            args.realtime, args.binary, args.device_id, args.token)
                 )  # fmt: skip
             except StreamRefused as err:
-                raise CommandError(f"the service refused {rec.name}: {err}{_hint(err)}") from None
+                raise CommandError(
+                    f"the service refused {rec.name}: {err}{refusal_hint(err.code)}"
+                ) from None
             except IonetError as err:
                 raise CommandError(
                     f"{err}; is the service running (`ionet serve`) and --url right?"

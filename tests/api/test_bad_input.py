@@ -68,7 +68,12 @@ def test_rest_refuses_huge_values(server: Server) -> None:
     rows = SAMPLES.copy()
     rows[50, 3] = 1e308
     r = server.post("/v1/trajectory", json={"samples": rows.tolist()})
-    assert r.status_code == 400 and r.json()["code"] == "bad_samples" and "row 50" in r.text
+    assert r.status_code == 400 and r.json()["code"] == "bad_samples"
+    assert r.json()["message"].startswith("samples[50] is beyond")
+    # A CSV body's rows are numbered as a spreadsheet shows them: the header is row 1.
+    csv = "t,ax,ay,az,gx,gy,gz\n" + "".join(",".join(map(repr, r)) + "\n" for r in rows.tolist())
+    r = server.post("/v1/trajectory", content=csv, headers={"content-type": "text/csv"})
+    assert r.status_code == 400 and r.json()["message"].startswith("row 52 is beyond"), r.text
 
 
 DEEP = '{"type": "imu", "seq": 0, "samples": ' + "[" * 100_000 + "]" * 100_000 + "}"

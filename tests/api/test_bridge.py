@@ -23,7 +23,7 @@ import pytest
 from websockets.sync.server import ServerConnection, serve
 
 from conftest import Server, walk
-from server_process import ROOT, child_env
+from server_process import ROOT, child_env, free_port
 
 BOOT_NS = 734_112_345_678_901  # about 8.5 days of uptime
 KNOWN = {"android.sensor.accelerometer", "android.sensor.gyroscope"}
@@ -125,7 +125,22 @@ def test_bridge_reports_a_missing_sensor(server: Server, tmp_path: Path) -> None
     with sensorserver(walk("handheld", 1.0), 0, close=4001) as phone:
         done = run_bridge(server, phone, tmp_path / "poses.csv", "bridge-missing")
     assert done.returncode == 1
-    assert "SensorServer closed (4001): a sensor is not found on the phone" in done.stderr
+    assert done.stderr.strip().splitlines()[-1] == (
+        "ionet bridge: error: SensorServer closed (4001): a sensor is not found on the phone"
+    )
+
+
+def test_bridge_to_a_service_that_is_down_says_so_first(tmp_path: Path) -> None:
+    out = tmp_path / "poses.csv"
+    port = free_port()  # nothing listens there
+    down = Server(f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}", tmp_path / "no.log")
+    with sensorserver(walk("handheld", 1.0), 0) as phone:
+        done = run_bridge(down, phone, out, "bridge-nowhere")
+    assert done.returncode == 1
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("ionet bridge: error: cannot connect to ws://127.0.0.1:"), line
+    assert "`ionet serve`" in line and "--url" in line
+    assert not out.exists()  # nothing written before the error
 
 
 def test_bridge_advises_on_a_low_sampling_rate(server: Server, tmp_path: Path) -> None:

@@ -88,13 +88,23 @@ def test_datasets_convert_exactly(data_root: Path, tmp_path: Path, relative: str
 def test_unreadable_sources_get_clear_errors(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["convert", str(tmp_path / "nope")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    def error(source: Path) -> str:
+        """The one line `ionet convert SOURCE` says, after its prefix."""
+        assert main(["convert", str(source)]) == 1
+        (line,) = capsys.readouterr().err.splitlines()
+        assert line.startswith("ionet convert: error: "), line
+        return line.removeprefix("ionet convert: error: ")
+
+    assert "does not exist" in error(tmp_path / "nope")
     folder = tmp_path / "export"
     folder.mkdir()
     (folder / "Gyroscope.csv").write_text("time,seconds_elapsed,z,y,x\n1,0,0,0,0\n")
-    assert main(["convert", str(folder)]) == 2
-    assert "no accelerometer" in capsys.readouterr().err
-    (folder / "Accelerometer.csv").write_text("time,z,y,x\nsoon,1,2,3\n")
-    assert main(["convert", str(folder)]) == 2
-    assert "Accelerometer.csv line 2" in capsys.readouterr().err
+    assert "no accelerometer" in error(folder)
+    # Rows and columns as a spreadsheet shows them: the header is row 1, a blank line a row.
+    (folder / "Accelerometer.csv").write_text("time,z,y,x\n1,1,2,3\n\nsoon,1,2,3\n")
+    want = "Accelerometer.csv row 4, column 1 (time): 'soon' is not an integer (ns)"
+    assert error(folder) == want
+    (folder / "Accelerometer.csv").write_text("time,z,y,x\n1,1,2,3\n2,1,two,3\n")
+    assert error(folder) == "Accelerometer.csv row 3, column 3 (y): 'two' is not a number"
+    (folder / "Accelerometer.csv").write_text("time,z,y,x\n1,1,2\n")
+    assert error(folder) == "Accelerometer.csv row 2 has 3 values, the header 4"

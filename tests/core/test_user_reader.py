@@ -43,13 +43,34 @@ def test_json_with_attachment() -> None:
     [
         ("t,ax\n1,2", "header lacks"),
         ("t,ax,ay,az,gx,gy,gz\n", "no rows"),
-        ("t,ax,ay,az,gx,gy,gz\n1,2,x,4,5,6,7", "not numeric"),
-        ("t,ax,ay,az,gx,gy,gz\n0,1,2,3,4,5,nan", "non-finite"),
     ],
 )
 def test_bad_csv_says_what_is_wrong(text: str, message: str) -> None:
     with pytest.raises(RecordingFormatError, match=message):
         parse_csv(text)
+
+
+HEADER = "t,ax,ay,az,gx,gy,gz\n"
+GOOD_ROW = "0,0,0,9.81,0,0,0\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (HEADER + GOOD_ROW + "1,2,x,4,5,6,7\n", "row 3, column 3 (ay): 'x' is not a number"),
+        # A blank line is a row of the file, as a spreadsheet shows it.
+        (HEADER + "\n" + GOOD_ROW + "0.01,1,2,3,4,5,nan", "row 4, column 7 (gz) is not finite"),
+        (HEADER + GOOD_ROW + GOOD_ROW + "0.02,1,2\n", "row 4 has 3 values, the header 7"),
+        ("gz,t,ax,ay,az,gx,gy,extra\n" + GOOD_ROW, "row 2 has 7 values, the header 8"),
+        # Columns in another order are numbered as they stand in the file.
+        ("gz,t,ax,ay,az,gx,gy\n0,0,0,0,9.81,0,inf\n", "row 2, column 7 (gy) is not finite"),
+        ("gz,t,ax,ay,az,gx,gy\n0,soon,0,0,9.81,0,0\n", "row 2, column 2 (t): 'soon'"),
+    ],
+)
+def test_bad_csv_values_are_placed_as_a_spreadsheet_shows_them(text: str, message: str) -> None:
+    with pytest.raises(RecordingFormatError) as err:
+        parse_csv(text)
+    assert str(err.value).startswith(message), str(err.value)
 
 
 @pytest.mark.parametrize(
@@ -58,6 +79,7 @@ def test_bad_csv_says_what_is_wrong(text: str, message: str) -> None:
         ("{", "invalid JSON"),
         ('{"samples": 3}', "samples"),
         ('{"samples": [[1, 2]]}', "rows of 7"),
+        ('{"samples": [[0,0,0,9.8,0,0,0], [0,0,0,NaN,0,0,0]]}', r"samples\[1\] holds a non"),
         ('{"samples": [[0,0,0,9.8,0,0,0]], "attachment": "car"}', "unknown attachment"),
     ],
 )

@@ -13,15 +13,18 @@ import asyncio
 import contextlib
 import os
 import sys
-from typing import TextIO
+from collections.abc import Iterator
+from typing import TextIO, cast
 
 import numpy as np
+from websockets.asyncio.client import ClientConnection
 from websockets.asyncio.client import connect as ws_connect
-from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
 from ionet.bridge.sensorserver import CLOSES, EventError, Merger, sensors_url
+from ionet.cli_errors import CommandError, refusal_hint
 from ionet.pose_csv import COLUMNS, write_poses
-from ionet_client import IonetError, connect
+from ionet_client import End, IonetError, StreamClient, StreamRefused, connect
 
 FRAME = 10  # rows per frame: one stride
 RATE_CHECK_S = 3.0  # device time after which a low sampling rate is reported
@@ -57,61 +60,117 @@ def _rate_warning(rows_seen: int, span_s: float) -> str | None:
             "in the app's settings")  # fmt: skip
 
 
+def _unreachable(phone: str, err: Exception) -> CommandError:
+    """The app cannot be reached: most often a wrong address or port, or its server not
+    started (docs/phone.md, SensorServer)."""
+    errno = getattr(err, "errno", None)
+    why = os.strerror(errno) if errno else (str(err) or type(err).__name__)
+    return CommandError(
+        f"cannot reach SensorServer at {phone} ({why}): check the address and port the app "
+        "shows once its server is started, and that the phone is on this network "
+        "(docs/phone.md#sensorserver-android)"
+    )
+
+
+async def open_app(phone: str) -> ClientConnection:
+    """The app's sensor socket, asking for the accelerometer and the gyroscope."""
+    try:
+        url = sensors_url(phone)
+    except ValueError as err:
+        raise CommandError(str(err)) from None
+    try:
+        return await ws_connect(url, max_size=None, proxy=None)
+    except (OSError, TimeoutError, InvalidHandshake) as err:
+        raise _unreachable(phone, err) from None
+
+
+async def open_service(
+    url: str, device_id: str, attachment: str, token: str | None
+) -> StreamClient:
+    try:
+        return await connect(url, device_id, attachment=attachment, token=token)
+    except ValueError as err:  # not a ws:// or wss:// URL
+        raise CommandError(f"--url: {err}") from None
+    except StreamRefused as err:
+        raise CommandError(
+            f"the service refused the stream: {err}{refusal_hint(err.code)}"
+        ) from None
+    except IonetError as err:
+        raise CommandError(
+            f"{err}; is the service running (`ionet serve`) and --url right?"
+        ) from None
+
+
+@contextlib.contextmanager
+def output(path: str | None) -> Iterator[TextIO]:
+    if path is None:
+        yield sys.stdout
+        return
+    with open(path, "w") as out:
+        yield out
+
+
 async def bridge(
-    phone: str, url: str, device_id: str, attachment: str, out: TextIO, token: str | None = None
+    phone: str,
+    url: str,
+    device_id: str,
+    attachment: str,
+    out_path: str | None,
+    token: str | None = None,
 ) -> dict[str, object]:
-    """Forward until the phone closes; returns the service's `end` summary."""
-    merger, pending, seen, warned = Merger(), np.zeros((0, 7)), 0, False
-    client = await connect(url, device_id, attachment=attachment, token=token)
-    async with client:
-        reader = asyncio.create_task(write_poses(client, out, "ionet bridge"))
-        try:
-            async with ws_connect(sensors_url(phone), max_size=None, proxy=None) as app:
-                with contextlib.suppress(ConnectionClosed):
-                    async for message in app:
-                        try:
-                            rows = merger.add(message)
-                        except EventError as err:
-                            print(f"ionet bridge: skipped {err}", file=sys.stderr)
-                            continue
-                        pending = np.vstack([pending, rows])
-                        seen += len(rows)
-                        while len(pending) >= FRAME:
-                            await client.send(pending[:FRAME])
-                            pending = pending[FRAME:]
-                        span = float(rows[-1, 0]) if len(rows) else 0.0  # since the first
-                        if not warned and span > RATE_CHECK_S:
-                            warned = True
-                            if (text := _rate_warning(seen, span)) is not None:
-                                print(f"ionet bridge: {text}", file=sys.stderr)
-                code = app.close_code
-                if code in CLOSES:
-                    raise ConnectionError(f"SensorServer closed ({code}): {CLOSES[code]}")
-        finally:
-            rest = np.vstack([pending, merger.flush()])
-            if len(rest):
-                await client.send(rest)
-            await client.end()
-            end = await asyncio.wait_for(reader, 60)
+    """Forward until the phone closes; returns the service's `end` summary. Both ends are
+    connected before anything is written, so a mistake in either is all the output."""
+    async with await open_app(phone) as app:
+        client = await open_service(url, device_id, attachment, token)
+        async with client:
+            with output(out_path) as out:
+                out.write(f"{COLUMNS}\n")
+                end = await forward(app, client, out)
     return dict(end or {})
 
 
-def run(args: argparse.Namespace) -> int:
-    out = open(args.out, "w") if args.out else sys.stdout  # noqa: SIM115
+async def forward(app: ClientConnection, client: StreamClient, out: TextIO) -> End | None:
+    """The app's events as frames to the service until the app closes; its poses to `out`."""
+    merger, pending, seen, warned = Merger(), np.zeros((0, 7)), 0, False
+    reader = asyncio.create_task(write_poses(client, out, "ionet bridge"))
     try:
-        out.write(f"{COLUMNS}\n")
-        summary = asyncio.run(
-            bridge(args.phone, args.url, args.device_id, args.attachment, out, args.token)
-        )
-    except KeyboardInterrupt:
-        return 130
-    # IonetError: the service refused the stream (a missing or wrong token, a bad device id).
-    except (ConnectionError, OSError, InvalidHandshake, InvalidURI, ValueError, IonetError) as err:
-        print(f"ionet bridge: {err}", file=sys.stderr)
-        return 1
+        with contextlib.suppress(ConnectionClosed):
+            async for message in app:
+                try:
+                    rows = merger.add(message)
+                except EventError as err:
+                    print(f"ionet bridge: skipped {err}", file=sys.stderr)
+                    continue
+                pending = np.vstack([pending, rows])
+                seen += len(rows)
+                while len(pending) >= FRAME:
+                    await client.send(pending[:FRAME])
+                    pending = pending[FRAME:]
+                span = float(rows[-1, 0]) if len(rows) else 0.0  # since the first
+                if not warned and span > RATE_CHECK_S:
+                    warned = True
+                    if (text := _rate_warning(seen, span)) is not None:
+                        print(f"ionet bridge: {text}", file=sys.stderr)
+        code = app.close_code
+        if code in CLOSES:
+            raise CommandError(f"SensorServer closed ({code}): {CLOSES[code]}")
     finally:
-        if args.out:
-            out.close()
+        rest = np.vstack([pending, merger.flush()])
+        if len(rest):
+            await client.send(rest)
+        await client.end()
+        end = await asyncio.wait_for(reader, 60)
+    return cast(End | None, end)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        summary = asyncio.run(
+            bridge(args.phone, args.url, args.device_id, args.attachment, args.out, args.token)
+        )
+    # Either end going away while streaming: the phone (its network) or the service.
+    except (OSError, InvalidHandshake, IonetError) as err:
+        raise CommandError(str(err)) from None
     print(f"ionet bridge: {summary.get('poses', 0)} poses, "
           f"{summary.get('dropped_poses', 0)} dropped", file=sys.stderr)  # fmt: skip
     return 0

@@ -16,6 +16,7 @@ import numpy as np
 
 from ionet.api.errors import ApiError
 from ionet.api.ingest.convention import FRAMES
+from ionet.cli_errors import CommandError
 from ionet.convert.sensor_logger_export import is_export, read_export
 
 HEADER = "t,ax,ay,az,gx,gy,gz"
@@ -62,11 +63,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         rows, what = read(args.source, args.frame)
     except (OSError, ValueError) as err:  # ExportError and the readers' errors included
-        print(f"ionet convert: {err}", file=sys.stderr)
-        return 2
+        raise CommandError(str(err)) from None
     except ApiError as err:
-        print(f"ionet convert: {args.source}: {err.message}", file=sys.stderr)
-        return 2
+        raise CommandError(f"{args.source}: {err.message}") from None
     write(rows, args.out)
     span = rows[-1, 0] - rows[0, 0] if len(rows) else 0.0
     where = "stdout" if args.out == "-" else args.out

@@ -16,6 +16,7 @@ import numpy as np
 
 from ionet.api.ingest.convention import Convention
 from ionet.api.ingest.sensor_logger import USED, Series, merge
+from ionet.core.readers.user import cell
 
 
 class ExportError(ValueError):
@@ -42,6 +43,24 @@ def is_export(source: Path) -> bool:
     return "gyroscope" in _texts(source)
 
 
+def _reads(text: str, kind: type[int] | type[float]) -> bool:
+    try:
+        kind(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _bad_cell(row: int, cells: list[str], header: list[str], time_column: int) -> str:
+    """What is wrong with a row that did not parse, and where (`core.readers.user.cell`)."""
+    if len(cells) != len(header):
+        return f"row {row} has {len(cells)} values, the header {len(header)}"
+    kinds = {time_column: int, **{header.index(c): float for c in ("x", "y", "z")}}
+    column = next(c for c, kind in kinds.items() if not _reads(cells[c], kind))
+    what = "an integer (ns)" if kinds[column] is int else "a number"
+    return f"{cell(row, column + 1, header)}: {cells[column].strip()!r} is not {what}"
+
+
 def _series(name: str, text: str) -> Series:
     reader = csv.reader(io.StringIO(text))
     header = [h.strip().lower() for h in next(reader, [])]
@@ -50,14 +69,14 @@ def _series(name: str, text: str) -> Series:
         raise ExportError(f"{name}: header lacks {missing}")
     it, ix, iy, iz = (header.index(c) for c in ("time", "x", "y", "z"))
     ns, xyz = [], []
-    for line, cells in enumerate(reader, start=2):
+    for row, cells in enumerate(reader, start=2):  # a blank line is a row too, as in the file
         if not cells:
             continue
         try:
             ns.append(int(cells[it]))
             xyz.append([float(cells[ix]), float(cells[iy]), float(cells[iz])])
         except (IndexError, ValueError):
-            raise ExportError(f"{name} line {line}: needs an integer time and numbers") from None
+            raise ExportError(f"{name} {_bad_cell(row, cells, header, it)}") from None
     if not ns:
         raise ExportError(f"{name}: no rows")
     arr = np.array(ns, dtype=np.int64)

@@ -15,7 +15,7 @@ from starlette.requests import Request
 from ionet.api.errors import ApiError, Code
 from ionet.api.rest.schemas import TrajectoryRequest
 from ionet.api.wire.protocol import out_of_range, range_text
-from ionet.core.readers.user import RecordingFormatError, parse_csv, samples_to_recording
+from ionet.core.readers.user import RecordingFormatError, csv_samples, samples_to_recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import TrackResult, track
 
@@ -28,6 +28,12 @@ class TrajectoryJob:
     x: np.ndarray
     attachment: str
     initial: tuple[float, float, float]
+    # A CSV body's row of each sample, as a spreadsheet numbers them; None: JSON `samples`.
+    rows: np.ndarray | None = None
+
+    def where(self, i: int) -> str:
+        """How an answer names sample i: the CSV row, or its index in `samples`."""
+        return f"samples[{i}]" if self.rows is None else f"row {int(self.rows[i])}"
 
 
 async def read_body(request: Request, limit: int) -> bytes:
@@ -64,7 +70,8 @@ def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Trajecto
     job = _parse_job(body, content_type, query)
     bad = out_of_range(job.t, job.x)
     if bad is not None:
-        raise ApiError(Code.BAD_SAMPLES, f"row {int(bad.argmax())} is beyond {range_text()}")
+        where = job.where(int(bad.argmax()))
+        raise ApiError(Code.BAD_SAMPLES, f"{where} is beyond {range_text()}")
     return job
 
 
@@ -86,14 +93,16 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Traject
                 text = body.decode()
             except UnicodeDecodeError:
                 raise ApiError(Code.BAD_SAMPLES, "CSV body is not UTF-8") from None
-            rec = parse_csv(text, keep_nonfinite=True)
+            samples, rows = csv_samples(text, keep_nonfinite=True)
+            rec = samples_to_recording(samples, keep_nonfinite=True)
             try:
                 x, y, psi = (float(query.get(k, 0.0)) for k in ("x", "y", "psi"))
             except ValueError:
                 raise ApiError(Code.BAD_INITIAL, "x, y and psi must be numbers") from None
             if not np.isfinite([x, y, psi]).all():
                 raise ApiError(Code.BAD_INITIAL, "x, y and psi must be finite")
-            return TrajectoryJob(rec.t, rec.imu, query.get("attachment", "auto"), (x, y, psi))
+            attachment = query.get("attachment", "auto")
+            return TrajectoryJob(rec.t, rec.imu, attachment, (x, y, psi), rows)
     except RecordingFormatError as err:
         raise ApiError(Code.BAD_SAMPLES, str(err)) from None
     raise ApiError(

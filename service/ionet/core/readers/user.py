@@ -34,7 +34,7 @@ def samples_to_recording(
         raise RecordingFormatError("no samples")
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any() and not keep_nonfinite:
-        raise RecordingFormatError(f"row {int(np.argmax(bad))} holds a non-finite value")
+        raise RecordingFormatError(f"samples[{int(np.argmax(bad))}] holds a non-finite value")
     if attachment is not None and attachment not in PLACEMENTS:
         raise RecordingFormatError(f"unknown attachment {attachment!r}; one of {PLACEMENTS}")
     return Recording(
@@ -42,8 +42,38 @@ def samples_to_recording(
     )
 
 
-def parse_csv(text: str, name: str = "user", keep_nonfinite: bool = False) -> Recording:
-    """CSV with the header `t,ax,ay,az,gx,gy,gz` (columns in any order)."""
+def cell(row: int, column: int, header: list[str]) -> str:
+    """Where a CSV value is, numbered as a spreadsheet shows it: rows and columns from 1, the
+    header being row 1 (every CSV message names its place this way)."""
+    return f"row {row}, column {column} ({header[column - 1]})"
+
+
+def _checked_table(body: list[str], rows: list[int], header: list[str]) -> np.ndarray:
+    """The body read cell by cell, where numpy refused it (its own message numbers rows from
+    0 and columns from 1): the first row of another length, or cell that is not a number."""
+    table = []
+    for row, line in zip(rows, body, strict=True):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise RecordingFormatError(
+                f"row {row} has {len(cells)} values, the header {len(header)}"
+            )
+        values = []
+        for column, text in enumerate(cells, 1):
+            try:
+                values.append(float(text))
+            except ValueError:
+                where = cell(row, column, header)
+                raise RecordingFormatError(f"{where}: {text.strip()!r} is not a number") from None
+        table.append(values)
+    return np.array(table)
+
+
+def csv_samples(text: str, keep_nonfinite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of a CSV with the header `t,ax,ay,az,gx,gy,gz` (columns in any order), as
+    [N, 7] rows in that order, and each one's row in the file (see `cell`).
+
+    A NaN or infinity is refused unless `keep_nonfinite` (see `samples_to_recording`)."""
     lines = text.lstrip("\ufeff").splitlines()
     if not lines:
         raise RecordingFormatError("empty CSV")
@@ -51,17 +81,28 @@ def parse_csv(text: str, name: str = "user", keep_nonfinite: bool = False) -> Re
     missing = [c for c in COLUMNS if c not in header]
     if missing:
         raise RecordingFormatError(f"CSV header lacks {missing}; expected {','.join(COLUMNS)}")
-    body = [line for line in lines[1:] if line.strip()]
-    if not body:
+    rows = [row for row, line in enumerate(lines[1:], 2) if line.strip()]
+    if not rows:
         raise RecordingFormatError("CSV has a header but no rows")
+    body = [lines[row - 1] for row in rows]
     try:
         table = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", ndmin=2)
-    except ValueError as err:
-        raise RecordingFormatError(f"CSV body is not numeric: {err}") from err
-    if table.shape[1] != len(header):
-        raise RecordingFormatError(f"rows have {table.shape[1]} columns, header {len(header)}")
-    rows = table[:, [header.index(c) for c in COLUMNS]]
-    return samples_to_recording(rows, name, keep_nonfinite=keep_nonfinite)
+    except ValueError:
+        table = _checked_table(body, rows, header)
+    if table.shape[1] != len(header):  # every row alike, but not as the header
+        raise RecordingFormatError(
+            f"row {rows[0]} has {table.shape[1]} values, the header {len(header)}"
+        )
+    if not keep_nonfinite and not (finite := np.isfinite(table)).all():
+        r, c = (int(i) for i in np.argwhere(~finite)[0])
+        raise RecordingFormatError(f"{cell(rows[r], c + 1, header)} is not finite")
+    return table[:, [header.index(c) for c in COLUMNS]], np.array(rows)
+
+
+def parse_csv(text: str, name: str = "user") -> Recording:
+    """A CSV of `csv_samples` as a recording."""
+    samples, _ = csv_samples(text)
+    return samples_to_recording(samples, name)
 
 
 def parse_json(text: str, name: str = "user") -> Recording:
