@@ -38,6 +38,10 @@ METRICS = {
     "ionet_windows_abandoned_total": "counter",
     "ionet_checkpoints_total": "counter",
     "ionet_state_store_up": "gauge",
+    "ionet_http_requests_total": "counter",
+    "ionet_http_request_duration_seconds": "histogram",
+    "ionet_build_info": "gauge",
+    "ionet_model_info": "gauge",
 }
 
 

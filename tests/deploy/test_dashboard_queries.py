@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from ionet_stack import (
     DASHBOARD,
@@ -112,6 +113,16 @@ def _scripts(data_root: Path | None, attachments: tuple[str, str]) -> list[Scrip
     return scripts
 
 
+def rest_requests(base: str, script: Script) -> None:
+    """HTTP traffic beside the scrapes, before streaming (so that it is in every [1m] rate at
+    the end): a trajectory of the script's first 3 s, and a device's poses (404: not yet)."""
+    samples = np.column_stack([script.t, script.imu])[:300].tolist()
+    r = httpx.post(f"{base}/v1/trajectory", json={"samples": samples}, timeout=60, trust_env=False)
+    assert r.status_code == 200, r.text
+    r = httpx.get(f"{base}/v1/devices/{script.device_id}/poses", timeout=10, trust_env=False)
+    assert r.status_code == 404, r.text
+
+
 @pytest.fixture(scope="module")
 def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
     try:
@@ -126,6 +137,7 @@ def run(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
         assert PROMETHEUS is not None
         with prometheus_server(PROMETHEUS, tmp, target, [DEPLOY / "alerts.yml"]) as prom:
             prom.wait_for('up{job="ionet"} == 1', timeout=30)
+            rest_requests(base, scripts[0])
             outcomes = stream_devices(base, scripts, max_s=STREAM_S + 5)
             at = time.time() - 1.0
             # Two more scrapes so the samples up to `at` are in the TSDB.
@@ -180,6 +192,14 @@ def test_provoked_error_drop_and_switch_were_counted(run: Run) -> None:
     first, second = run.attachments
     seen = [p["attachment"] for p in dev.poses]
     assert seen[0] == first and second in seen, (run.attachments, sorted(set(seen)))
+
+
+def test_http_panels_show_requests_by_route_template(run: Run) -> None:
+    got = run.prom.query("sum by (route, status) (rate(ionet_http_requests_total[1m]))", at=run.at)
+    seen = {(r["metric"]["route"], r["metric"]["status"]) for r in got}
+    want = {("/v1/trajectory", "200"), ("/v1/devices/{device_id}/poses", "404"),
+            ("/metrics", "200")}  # fmt: skip
+    assert want <= seen, seen
 
 
 def test_alert_rules_load_and_evaluate(run: Run) -> None:

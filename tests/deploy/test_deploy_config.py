@@ -37,14 +37,15 @@ HEALTH, READY, METRICS = "/healthz", "/readyz", "/metrics"
 # The service's metric contract (ionet/api/metrics.py); histograms expose _bucket/_sum/_count.
 HISTOGRAMS = {
     "ionet_pose_latency_seconds", "ionet_queue_wait_seconds", "ionet_inference_seconds",
-    "ionet_batch_size",
+    "ionet_batch_size", "ionet_http_request_duration_seconds",
 }  # fmt: skip
 SERIES = {
     "ionet_sessions", "ionet_samples_total", "ionet_samples_dropped_total",
     "ionet_windows_total", "ionet_poses_total", "ionet_poses_dropped_total",
     "ionet_errors_total", "ionet_attachment_switches_total", "ionet_capacity_sessions",
     "ionet_stream_throttled_seconds_total", "ionet_windows_abandoned_total",
-    "ionet_checkpoints_total", "ionet_state_store_up",
+    "ionet_checkpoints_total", "ionet_state_store_up", "ionet_http_requests_total",
+    "ionet_build_info", "ionet_model_info",
 }  # fmt: skip
 METRIC_NAMES = HISTOGRAMS | SERIES
 
@@ -311,7 +312,8 @@ def dashboard() -> dict:
 PROMQL_WORDS = {
     "sum", "by", "rate", "histogram_quantile", "or", "vector", "le", "model", "code",
     "reason", "job", "up", "and", "on", "without", "max", "min", "avg", "increase",
-    "label_values", "bool", "result",
+    "label_values", "bool", "result", "count", "route", "status", "version", "precision",
+    "sha256",
 }  # fmt: skip
 
 

@@ -19,6 +19,7 @@ from ionet import __version__
 from ionet.api.devices.routes import router as devices_router
 from ionet.api.errors import TABLE, ApiError, Code
 from ionet.api.errors_http import http_error
+from ionet.api.http_metrics import HttpMetrics
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.routes import router as ingest_router
 from ionet.api.page import router as page_router
@@ -118,6 +119,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["Authorization", "Content-Type"],
             max_age=600,
         )
+    # Outermost: requests answered by CORS or an exception handler are counted too.
+    app.add_middleware(HttpMetrics, metrics=service.metrics)
     app.include_router(rest_router)
     app.include_router(stream_router)
     app.include_router(ingest_router)

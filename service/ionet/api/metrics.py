@@ -16,9 +16,12 @@ from prometheus_client import (
     Counter,
     Gauge,
     Histogram,
+    Info,
     disable_created_metrics,
     generate_latest,
 )
+
+from ionet import __version__
 
 # `*_created` series double the output and no dashboard or alert reads them.
 disable_created_metrics()
@@ -29,6 +32,9 @@ TIME_BUCKETS = (
     0.15, 0.25, 0.5, 1.0,
 )  # fmt: skip
 BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128)
+# HTTP answers: a probe takes about a millisecond, an hour's trajectory tens of seconds.
+HTTP_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
+                30.0, 60.0)  # fmt: skip
 
 
 class Metrics:
@@ -113,6 +119,27 @@ class Metrics:
             "Attachment changes within a session or request",
             registry=r,
         )
+        # Label values: route templates and a few methods only (api/http_metrics.py).
+        self.http_requests = Counter(
+            "ionet_http_requests_total",
+            "HTTP requests answered, by route template, method and status",
+            ["route", "method", "status"],
+            registry=r,
+        )
+        self.http_duration = Histogram(
+            "ionet_http_request_duration_seconds",
+            "HTTP request received to its answer sent, by route template and method",
+            ["route", "method"],
+            buckets=HTTP_BUCKETS,
+            registry=r,
+        )
+        # Which build answers, and which model files it loaded: what a dashboard shows beside
+        # a change in the figures.
+        Info("ionet_build", "The ionet package version", registry=r).info({"version": __version__})
+        self.model_info = Info(
+            "ionet_model", "Model files loaded (sha256 as the manifest states and load verified)",
+            ["model"], registry=r,
+        )  # fmt: skip
 
     def declare(self, models: Iterable[str], reasons: Iterable[str], codes: Iterable[str]) -> None:
         """Create every known label child so dashboards see zeros, not absent series."""
@@ -125,6 +152,11 @@ class Metrics:
             self.samples_dropped.labels(reason=reason)
         for code in codes:
             self.errors.labels(code=code)
+
+    def loaded(self, files: Iterable[tuple[str, str, str]]) -> None:
+        """One `ionet_model_info` series for each (model, precision, sha256) loaded."""
+        for model, precision, sha256 in files:
+            self.model_info.labels(model=model).info({"precision": precision, "sha256": sha256})
 
     def render(self) -> bytes:
         return generate_latest(self.registry)

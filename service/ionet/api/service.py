@@ -69,6 +69,7 @@ class Service:
         self.batcher = Batcher(models.values(), s.batch_size, deadline_s, self.metrics)
         self.batcher.start()
         self.metrics.declare(self.batcher.workers, DROP_REASONS, list(Code))
+        self.metrics.loaded(registry.files())
         self.models = [{"attachment": a, "model": m.name} for a, m in models.items()]
         self.registry = registry
         # Everything loaded so far (frameworks, models) lives as long as the process: out of

@@ -303,6 +303,16 @@ class ModelRegistry:
                 raise ModelError(f"manifest names {name!r} as a default but ships no such model")
         return reg
 
+    def files(self) -> list[tuple[str, str, str]]:
+        """(name, precision, sha256) of each model file loaded, the classifier's included; each
+        file's sha256 is the manifest's, which `load` checked it against."""
+        found = [(m.name, m.precision, m.entry["files"][m.precision]["sha256"])
+                 for m in self.models.values()]  # fmt: skip
+        if self.classifier is not None:
+            entry = self.classifier.entry
+            found.append((entry["name"], entry["precision"], entry["sha256"]))
+        return found
+
     def model(self, name: str) -> OdometryModel:
         """A shipped model by its manifest name (including non-default formulations)."""
         if name not in self.models:
