@@ -4,23 +4,25 @@ sharing IONET_STATE_URL), drained on SIGTERM."""
 from __future__ import annotations
 
 import argparse
-import copy
 import errno
 import ipaddress
+import logging
+import logging.config
 import socket
-import sys
 from pathlib import Path
 
 import onnxruntime
 from pydantic import ValidationError
-from uvicorn.config import LOGGING_CONFIG
 
 from ionet.api.app import create_app
 from ionet.api.drain import serve
+from ionet.api.logs import log_config
 from ionet.api.settings import Settings
 from ionet.api.stream.socket import with_send_buffer
 from ionet.cli_errors import CommandError
 from ionet.core.registry import MANIFEST
+
+log = logging.getLogger(__name__)
 
 
 def port(text: str) -> int:
@@ -70,7 +72,7 @@ def exposure_warning(settings: Settings) -> str | None:
     """What to tell someone serving beyond this machine without authentication."""
     if settings.auth_secret is not None or is_loopback(settings.host):
         return None
-    return (f"warning: serving {settings.host} without IONET_AUTH_SECRET: anyone who can "
+    return (f"serving {settings.host} without IONET_AUTH_SECRET: anyone who can "
             "reach it may stream and read every device's poses (docs/operations.md, "
             "authentication)")  # fmt: skip
 
@@ -115,27 +117,18 @@ def run(args: argparse.Namespace) -> int:
         )
         raise CommandError(f"invalid setting: {problems} (see docs/operations.md)") from None
     check_port(settings.host, settings.port)
+    logs = log_config(settings)
+    logging.config.dictConfig(logs)  # already here: the warning is a line like uvicorn's
     if (warning := exposure_warning(settings)) is not None:
-        print(warning, file=sys.stderr)
+        log.warning(warning)
     # Nothing leaves the process: onnxruntime's telemetry events are off (where it has them).
     onnxruntime.disable_telemetry_events()
-    # The service's own loggers (ionet.*) print like uvicorn's, at the same level.
-    log_config = copy.deepcopy(LOGGING_CONFIG)
-    log_config["loggers"]["ionet"] = {
-        "handlers": ["default"],
-        "level": settings.log_level.upper(),
-        "propagate": False,
-    }
-    # uvicorn logs every WebSocket's URL, which may carry a ?token=.
-    log_config["filters"] = {"redact_tokens": {"()": "ionet.api.auth.RedactTokens"}}
-    for handler in log_config["handlers"].values():
-        handler["filters"] = ["redact_tokens"]
     started = serve(
         create_app(settings),
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
-        log_config=log_config,
+        log_config=logs,
         ws=with_send_buffer(settings.ws_send_buffer_bytes),
         ws_ping_interval=settings.ws_ping_interval_s,
         ws_ping_timeout=settings.ws_ping_timeout_s,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -68,6 +69,8 @@ class Settings(BaseSettings):
     rest_workers: int = Field(default=1, ge=1)
     rest_queue: int = Field(default=4, ge=0)
     log_level: str = "info"
+    # "text": uvicorn's lines; "json": one JSON object a line (api/logs.py), for collectors.
+    log_format: Literal["text", "json"] = "text"
 
     # Authentication (docs/operations.md): unset, no token is needed (`make run` on loopback).
     # Set, every /v1 endpoint needs a token from `ionet token` signed with it.

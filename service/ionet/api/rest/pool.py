@@ -20,6 +20,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from ionet.api.errors import ApiError, Code
+from ionet.api.logs import log_config
 from ionet.api.rest import worker
 from ionet.api.rest.worker import Answer
 from ionet.api.settings import Settings
@@ -49,7 +50,7 @@ class RestPool:
             # spawn: a fork would copy the server's threads, sockets and onnxruntime sessions.
             mp_context=multiprocessing.get_context("spawn"),
             initializer=worker.init,
-            initargs=(s.models, s.precision, s.intra_threads),
+            initargs=(s.models, s.precision, s.intra_threads, log_config(s)),
         )
         self._executor = executor
         try:

@@ -8,6 +8,7 @@ the models once (`init`); answers leave as JSON bytes with the numbers metrics n
 from __future__ import annotations
 
 import json
+import logging.config
 import os
 import threading
 import time
@@ -42,9 +43,13 @@ class Refusal:
     message: str
 
 
-def init(models: Path | None, precision: str | None, intra_threads: int) -> None:
-    """Process initializer: the service's models, loaded once per worker."""
+def init(
+    models: Path | None, precision: str | None, intra_threads: int, logs: dict[str, Any]
+) -> None:
+    """Process initializer: the server's logging (`api.logs`), then the service's models,
+    loaded once per worker."""
     global _registry
+    logging.config.dictConfig(logs)
     threading.Thread(target=_exit_with, args=(os.getppid(),), daemon=True).start()
     _registry = ModelRegistry.load(models, precision, intra_threads)
 
