@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import csv
+import itertools
 import json
 import subprocess
 import sys
@@ -34,6 +35,8 @@ from ionet_client import (
     TrajectoryError,
     connect,
     connect_sync,
+    watch,
+    watch_sync,
 )
 from server_process import ROOT, child_env
 
@@ -121,6 +124,17 @@ def test_watch_with_a_watch_token_sees_the_streamed_poses(
         (p["t"], p["x"], p["y"]) for p in streamed
     ]
     assert tok not in secured.log.read_text()
+
+
+def test_the_python_watch_takes_a_token(secured: Server, streamed: list[dict[str, Any]]) -> None:
+    tok = token(STREAMED, Scope.WATCH)
+    with watch_sync(secured.ws, STREAMED, token=tok) as watcher:
+        seen = list(itertools.islice(watcher, len(streamed)))
+    assert [(p["t"], p["x"], p["y"]) for p in seen] == [(p["t"], p["x"], p["y"]) for p in streamed]
+    for tok, code in ((None, "no_token"), (token(STREAMED, Scope.STREAM), "wrong_scope")):
+        with pytest.raises(StreamRefused) as refused:
+            asyncio.run(watch(secured.ws, STREAMED, token=tok))
+        assert refused.value.code == code
 
 
 def test_device_poses_need_a_watch_or_rest_token_for_the_device(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Literal, NotRequired, TypedDict
+from typing import Literal, NotRequired, TypedDict, cast
 
 
 class ModelInfo(TypedDict):
@@ -72,6 +72,24 @@ class Error(_ErrorBase, total=False):
 ServerMessage = Ready | PoseMessage | Dropped | End | Error
 
 
+class Watching(TypedDict):
+    """The first message of `/v1/watch`: the device's current session, None before its first."""
+
+    type: Literal["watching"]
+    device_id: str
+    session: str | None
+
+
+class SessionStarted(TypedDict):
+    """On `/v1/watch`: the device opened another session; its poses follow."""
+
+    type: Literal["session"]
+    session: str
+
+
+WatchMessage = Watching | PoseMessage | SessionStarted | Dropped | Error
+
+
 class Segment(TypedDict):
     t0: float
     t1: float
@@ -109,6 +127,11 @@ def parse(raw: str | bytes) -> ServerMessage:
     if msg["type"] == "pose":
         with_moving(msg)
     return msg
+
+
+def parse_watch(raw: str | bytes) -> WatchMessage:
+    """One frame of `/v1/watch`, read as `parse` reads a stream's."""
+    return cast(WatchMessage, parse(raw))
 
 
 def with_moving(pose: Pose) -> Pose:

@@ -16,7 +16,9 @@ from ionet_client.wire import Rows
 T = TypeVar("T")
 
 
-class _LoopThread:
+class LoopThread:
+    """An event loop on a thread of its own, for the blocking clients."""
+
     def __init__(self) -> None:
         self.loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self.loop.run_forever, daemon=True)
@@ -34,7 +36,7 @@ class _LoopThread:
 class SyncStreamClient:
     """The blocking twin of `StreamClient`; `connect_sync` opens it. Iterate it for messages."""
 
-    def __init__(self, loop: _LoopThread, client: StreamClient) -> None:
+    def __init__(self, loop: LoopThread, client: StreamClient) -> None:
         self._loop, self._client = loop, client
         self._closed = False
 
@@ -104,7 +106,7 @@ def connect_sync(
     **ws_options: Any,
 ) -> SyncStreamClient:
     """`connect`, blocking: same arguments, same errors."""
-    loop = _LoopThread()
+    loop = LoopThread()
     try:
         client = loop.run(
             connect(url, device_id, attachment, initial, binary, backoff, token=token, **ws_options)
