@@ -76,8 +76,12 @@ def test_use_it_commands_run_as_written(data_root: Path, tmp_path: Path, port: i
             timeout=300,
         )  # fmt: skip
         assert done.returncode == 0, f"{command}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
-    rest = json.loads((work / "poses.json").read_text())["poses"]
-    with (work / "replayed.csv").open() as fh:
+    # Every output under out/ (git-ignored), none beside the checkout's files.
+    assert sorted(p.name for p in work.iterdir()) == [".venv", "out"]
+    assert sorted(p.name for p in (work / "out").iterdir()) == [
+        "poses.json", "replayed.csv", "walk.csv"]  # fmt: skip
+    rest = json.loads((work / "out" / "poses.json").read_text())["poses"]
+    with (work / "out" / "replayed.csv").open() as fh:
         replayed = [row for row in csv.reader(fh) if row and row[0] != "recording"]
     assert len(replayed) == len(rest) > 1000
     streamed = np.array([[float(v) for v in row[1:5]] for row in replayed])
