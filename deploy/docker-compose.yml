@@ -1,9 +1,10 @@
 # ionet with Prometheus and Grafana.  From the repository root:
 #   docker compose -f deploy/docker-compose.yml up --build -d
 # ionet:      http://127.0.0.1:8000   (WebSocket /v1/stream, REST /v1/trajectory, /metrics)
-# Every port is published on this machine's loopback only: to serve phones on the network,
-# set IONET_AUTH_SECRET (docs/operations.md, authentication) and publish "8000:8000".
 # Prometheus: http://127.0.0.1:9090   Grafana: http://127.0.0.1:3000 (dashboard "ionet")
+# LOOPBACK ONLY: every port below is published on 127.0.0.1, so nothing but this machine can
+# reach ionet (no phone on the network) while it runs without IONET_AUTH_SECRET. To serve
+# phones, add a token secret and TLS first: docs/operations.md, "Serving beyond this machine".
 # Compose v2 (`docker compose`); also the legacy `docker-compose` 1.29 (no top-level `name:`,
 # which it rejects: the project is named after this folder, or `-p ionet`).
 
@@ -18,7 +19,7 @@ services:
       IONET_HOST: 0.0.0.0
       IONET_PORT: "8000"
     ports:
-      - "127.0.0.1:8000:8000"
+      - "127.0.0.1:8000:8000" # this machine only (see the top of this file)
     cpus: 2.0
     mem_limit: 2g
     stop_grace_period: 20s
