@@ -50,7 +50,7 @@ def cell(row: int, column: int, header: list[str]) -> str:
 
 def _checked_table(body: list[str], rows: list[int], header: list[str]) -> np.ndarray:
     """The body read cell by cell, where numpy refused it (its own message numbers rows from
-    0 and columns from 1): the first row of another length, or cell that is not a number."""
+    0 and columns from 1): the first row of another length, or a cell that is not a number."""
     table = []
     for row, line in zip(rows, body, strict=True):
         cells = line.split(",")
