@@ -107,7 +107,7 @@ def test_bridge_streams_sensorserver_events_as_rest(
     # 100 Hz: no advice about the sampling rate.
     assert "Sampling Rate" not in done.stderr, done.stderr
     lines = out.read_text().splitlines()
-    assert lines[0] == "t,x,y,psi,attachment,moving"
+    assert lines[0] == "t,x,y,psi,attachment,moving,cxx,cxy,cyy,sigma_heading,world"
     got = np.array([[float(v) for v in line.split(",")[:4]] for line in lines[1:]])
     rest = server.post(
         "/v1/trajectory",

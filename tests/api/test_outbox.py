@@ -23,7 +23,18 @@ def test_pose_text_is_the_json_of_the_pose() -> None:
 
 def test_moving_is_a_json_boolean_last() -> None:
     still = json.loads(pose_text(Pose(1.0, 2.0, 3.0, 0.5, "handheld", moving=False)))
-    assert list(still) == ["type", "t", "x", "y", "psi", "attachment", "moving"]
+    assert list(still) == [
+        "type",
+        "t",
+        "x",
+        "y",
+        "psi",
+        "attachment",
+        "moving",
+        "cov",
+        "sigma_heading",
+        "frame",
+    ]
     assert still["moving"] is False
     assert json.loads(pose_text(Pose(1.0, 2.0, 3.0, 0.5, "handheld")))["moving"] is True
 

@@ -55,13 +55,13 @@ def test_the_log_is_bounded_and_counts_what_fell_off(monkeypatch) -> None:
     assert log.page(None, 1000) == (poses(len(log), 1000 - len(log)), False)
 
 
-def test_a_pose_costs_about_34_bytes() -> None:
+def test_a_pose_costs_about_67_bytes() -> None:
     log = PoseLog("s")
     log.extend(poses(10_000))
     size = sum(c.buffer_info()[1] * c.itemsize for c in log.columns if isinstance(c, array))
-    size += len(log.kinds) + len(log.moving)
-    assert len(log.moving) == len(log)
-    assert size / len(log) <= 34.0
+    size += len(log.kinds) + len(log.moving) + len(log.world)
+    assert len(log.moving) == len(log.world) == len(log)
+    assert size / len(log) <= 67.0
     assert LOG_POSES == 36_000  # an hour at 10 Hz
 
 

@@ -40,6 +40,9 @@ def stream_sync(client: SyncStreamClient, rows: list[list[float]]) -> list[Pose]
             psi=m["psi"],
             attachment=m["attachment"],
             moving=m["moving"],
+            cov=m["cov"],
+            sigma_heading=m["sigma_heading"],
+            frame=m["frame"],
         )
         for m in client
         if m["type"] == "pose"

@@ -36,7 +36,9 @@ def test_json_trajectory(server: Server, models: list[dict[str, str]]) -> None:
     assert len(poses) == (len(SAMPLES) - 1) // 10
     assert {p["attachment"] for p in poses} == {"pocket"}
     # A stream's pose fields, in its order, `moving` a JSON boolean (docs/protocol.md).
-    assert {tuple(p) for p in poses} == {("t", "x", "y", "psi", "attachment", "moving")}
+    assert {tuple(p) for p in poses} == {
+        ("t", "x", "y", "psi", "attachment", "moving", "cov", "sigma_heading", "frame")
+    }
     assert {type(p["moving"]) for p in poses} == {bool}
     assert body["segments"] == [{"t0": poses[0]["t"], "t1": poses[-1]["t"], "attachment": "pocket"}]
     assert body["model"]["models"] == models
@@ -227,3 +229,29 @@ def test_rest_workers_end_when_the_server_is_killed(tmp_path: Path) -> None:
     while (left := [p for p in workers if alive(p)]) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not left, [Path(f"/proc/{p}/cmdline").read_text() for p in left]
+
+
+def test_fixes_put_every_pose_in_the_world_frame_and_an_outlier_is_rejected(server: Server) -> None:
+    samples = walk("handheld", 60.0, seed=4)
+    plain = server.post("/v1/trajectory", json={"samples": samples.tolist()}).json()["poses"]
+    end = plain[-1]
+    fixes = [
+        {"t": 1.0, "x": 100.0, "y": 200.0, "sigma_m": 1.0},
+        {"t": 30.0, "x": 100.0 + plain[290]["x"], "y": 200.0 + plain[290]["y"], "sigma_m": 1.0},
+        {"t": 45.0, "x": 900.0, "y": 200.0, "sigma_m": 1.0},  # hundreds of metres off
+    ]
+    body = server.post("/v1/trajectory", json={"samples": samples.tolist(), "fixes": fixes}).json()
+    assert (body["fixes_used"], body["fixes_rejected"]) == (2, 1)
+    assert body["counters"]["fixes_rejected"] == 1
+    poses = body["poses"]
+    assert {p["frame"] for p in poses if p["t"] >= 1.0} == {"world"}
+    assert poses[0]["frame"] == "local" and plain[-1]["frame"] == "local"
+    assert plain[300]["cov"][0] < plain[-1]["cov"][0]  # without fixes it grows
+    # The fixes agree with the dead reckoning shifted by (100, 200): so does its end.
+    assert abs(poses[-1]["x"] - (end["x"] + 100.0)) < 2.0
+    assert abs(poses[-1]["y"] - (end["y"] + 200.0)) < 2.0
+    bad = server.post(
+        "/v1/trajectory",
+        json={"samples": samples.tolist(), "fixes": [{"t": 1.0, "x": 0, "y": 0, "sigma_m": 0}]},
+    )
+    assert bad.status_code == 422 and bad.json()["code"] == "bad_fix"

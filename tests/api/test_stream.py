@@ -29,7 +29,7 @@ def test_a_pose_per_stride_at_10_hz_of_device_time(server: Server) -> None:
     np.testing.assert_allclose(t, samples[10::10, 0][: len(t)], rtol=0, atol=1e-9)
     np.testing.assert_allclose(np.diff(t), 0.1, rtol=0, atol=1e-9)
     assert got.end["poses"] == 100 and got.end["dropped_poses"] == 0 and not got.errors
-    keys = ("type", "t", "x", "y", "psi", "attachment", "moving")
+    keys = ("type", "t", "x", "y", "psi", "attachment", "moving", "cov", "sigma_heading", "frame")
     assert {tuple(p) for p in got.poses} == {keys}  # as the client's parse leaves them
     assert {type(p["moving"]) for p in got.poses} == {bool}
     assert server.metric("ionet_pose_latency_seconds_count") == sent_before + 100
@@ -126,3 +126,36 @@ def test_rest_equals_ionet_evaluate(server: Server, real_samples: np.ndarray) ->
     e = np.column_stack([evaluated.t, evaluated.xy])
     assert r.shape == e.shape
     assert float(np.abs(r - e).max()) <= 1e-6
+
+
+def test_fixes_stream_as_rest_gives_them(server: Server) -> None:
+    """Fixes sent on the stream at random frame boundaries, each before its time's samples,
+    give REST's poses for the same fixes, covariance and frame included."""
+    samples = walk("handheld", 30.0, seed=6)
+    fixes = [{"t": 3.0, "x": 5.0, "y": 7.0, "sigma_m": 2.0},
+             {"t": 20.0, "x": 9.0, "y": 12.0, "sigma_m": 2.0}]  # fmt: skip
+    rest = server.post("/v1/trajectory", json={"samples": samples.tolist(), "fixes": fixes}).json()
+
+    async def go() -> list[dict]:
+        client = await connect(server.ws, "fix-dev")
+        poses: list[dict] = []
+
+        async def receive() -> None:
+            async for msg in client:
+                if msg["type"] == "pose":
+                    poses.append(dict(msg))
+
+        reader = asyncio.create_task(receive())
+        rng, pending = np.random.default_rng(2), list(fixes)
+        for lo in range(0, len(samples), 10):
+            while pending and (pending[0]["t"] <= samples[lo + 9, 0] or rng.random() < 0.02):
+                f = pending.pop(0)
+                await client.send_fix(f["t"], f["x"], f["y"], f["sigma_m"])
+            await client.send(samples[lo : lo + 10])
+        await client.end()
+        await asyncio.wait_for(reader, 60)
+        return poses
+
+    got = asyncio.run(go())
+    assert got == [{"type": "pose", **p} for p in rest["poses"]]
+    assert got[-1]["frame"] == "world" and rest["fixes_used"] == 2

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from ionet.core.filter import Fix
 from ionet.core.ionet_method import trajectory_of
 from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
@@ -355,3 +356,38 @@ def test_the_gait_after_a_rest_resumes_mid_set_off(
     assert first.gait.resumed  # mid splice
     resumed = Tracker.from_state(json.loads(json.dumps(first.state_dict())), registry)
     assert part1 + stream(resumed, t[go:], x[go:], [len(t) - go]) == whole
+
+
+def test_fixes_stream_bit_for_bit_as_in_one_batch(registry: ModelRegistry, walk: Recording) -> None:
+    """Fixes interleaved at random frame boundaries, each sent before its time arrives, give
+    the batch's poses (REST's)."""
+    rng = np.random.default_rng(5)
+    fixes = [Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
+             for t in (2.0, 9.5, 16.0, 22.0)]  # fmt: skip
+    batch = track(registry, walk.t, walk.imu, fixes=fixes)
+    assert batch.counters["fixes_used"] + batch.counters["fixes_rejected"] == 4
+    for seed in range(3):
+        tracker, pending, poses = Tracker(registry), list(fixes), []
+        bounds = np.cumsum([0, *chunk_sizes(len(walk.t), seed)])
+        for a, b in itertools.pairwise(bounds):
+            while pending and pending[0].t >= walk.t[a] and rng.random() < 0.5:
+                tracker.add_fix(pending.pop(0))  # sent early, at a random frame boundary
+            while pending and pending[0].t <= walk.t[b - 1]:
+                tracker.add_fix(pending.pop(0))  # at the latest with its time's samples
+            jobs = tracker.push(walk.t[a:b], walk.imu[a:b])
+            poses += tracker.complete(jobs, run_jobs(registry, jobs))
+        assert poses == batch.poses
+    world = [p for p in batch.poses if p.t >= 2.0]
+    assert {p.frame for p in world} == {"world"} and batch.poses[0].frame == "local"
+
+
+def test_the_filter_and_its_pending_fixes_resume(registry: ModelRegistry, walk: Recording) -> None:
+    fixes = [Fix(5.0, 1.0, 2.0, 2.0), Fix(20.0, 30.0, 5.0, 2.0)]
+    whole = track(registry, walk.t, walk.imu, fixes=fixes).poses
+    first = Tracker(registry)
+    for f in fixes:
+        first.add_fix(f)
+    part1 = stream(first, walk.t[:1200], walk.imu[:1200], [1200])
+    resumed = Tracker.from_state(json.loads(json.dumps(first.state_dict())), registry)
+    assert resumed._fixes == fixes[1:]
+    assert part1 + stream(resumed, walk.t[1200:], walk.imu[1200:], [len(walk.t) - 1200]) == whole

@@ -31,7 +31,9 @@ class Pose(TypedDict):
     from +x, not wrapped), the attachment whose model computed it, and `moving`: False while
     the motion detector holds the phone still (the position does not move and the attachment
     keeps its value from before the stop). Servers from before the flag send none: `parse`
-    and the REST clients set it True then."""
+    and the REST clients set it True then. Servers with the pose filter add the position's
+    covariance `cov` [cxx, cxy, cyy] (m^2), the heading's `sigma_heading` (rad; pi until fixes
+    give it) and `frame`: "local" before the session's first fix, "world" from it on."""
 
     t: float
     x: float
@@ -39,6 +41,9 @@ class Pose(TypedDict):
     psi: float
     attachment: str
     moving: bool
+    cov: NotRequired[list[float]]
+    sigma_heading: NotRequired[float]
+    frame: NotRequired[Literal["local", "world"]]
 
 
 class PoseMessage(Pose):

@@ -137,6 +137,24 @@ class StreamClient:
         self._hello["attachment"] = value
         await self._send(json.dumps({"type": "attachment", "value": value}))
 
+    async def send_fix(
+        self,
+        t: float,
+        x: float,
+        y: float,
+        sigma_m: float,
+        heading: float | None = None,
+        sigma_heading: float | None = None,
+    ) -> None:
+        """A position fix at device time `t`: metres east (`x`) and north (`y`) of the app's
+        origin, 1-sigma `sigma_m`; optionally a heading (rad CCW from east). From the first
+        one on, poses are in that world frame (docs/protocol.md, "Fixes"). Send it before the
+        samples of its time for the poses REST would give."""
+        fix: dict[str, Any] = {"type": "fix", "t": t, "x": x, "y": y, "sigma_m": sigma_m}
+        if heading is not None:
+            fix |= {"heading": heading, "sigma_heading": sigma_heading or 0.1}
+        await self._send(json.dumps(fix))
+
     async def end(self) -> None:
         """Ask for the remaining poses, an `end` summary, then a normal close."""
         self._ended = True

@@ -56,6 +56,17 @@ class SyncStreamClient:
     def set_attachment(self, value: str) -> None:
         self._loop.run(self._client.set_attachment(value))
 
+    def send_fix(
+        self,
+        t: float,
+        x: float,
+        y: float,
+        sigma_m: float,
+        heading: float | None = None,
+        sigma_heading: float | None = None,
+    ) -> None:
+        self._loop.run(self._client.send_fix(t, x, y, sigma_m, heading, sigma_heading))
+
     def end(self) -> None:
         self._loop.run(self._client.end())
 

@@ -45,6 +45,7 @@ class Code(StrEnum):
     # REST only.
     BAD_SAMPLES = "bad_samples"
     BAD_INITIAL = "bad_initial"
+    BAD_FIX = "bad_fix"
     TOO_LARGE = "too_large"
     UNSUPPORTED_MEDIA_TYPE = "unsupported_media_type"
     # HTTP ingest and device poses.
@@ -102,6 +103,7 @@ TABLE: dict[Code, ErrorRow] = {
     Code.BAD_ORIGIN: _FORBIDDEN,
     Code.BAD_SAMPLES: _BAD_INPUT,
     Code.BAD_INITIAL: _BAD_VALUE,
+    Code.BAD_FIX: _BAD_VALUE,
     Code.TOO_LARGE: ErrorRow(s.HTTP_413_CONTENT_TOO_LARGE, s.WS_1009_MESSAGE_TOO_BIG),
     Code.UNSUPPORTED_MEDIA_TYPE: ErrorRow(
         s.HTTP_415_UNSUPPORTED_MEDIA_TYPE, s.WS_1003_UNSUPPORTED_DATA

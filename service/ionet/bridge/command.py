@@ -2,7 +2,7 @@
 
 Connects to the app, asks for the accelerometer and the gyroscope, merges them onto the
 accelerometer's times and streams them to the service as one device; writes the poses as CSV
-(t,x,y,psi,attachment,moving: ionet.pose_csv). Runs until the app closes the connection or
+(ionet.pose_csv.COLUMNS). Runs until the app closes the connection or
 Ctrl-C, then ends the stream (every pose, then the summary).
 """
 

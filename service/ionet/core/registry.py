@@ -11,6 +11,7 @@ import hashlib
 import importlib.resources
 import json
 import os
+from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from ionet.core.bias import GyroBiasParams
 from ionet.core.classifier_features import FEATURE_NAMES, window_features
 from ionet.core.drift import DriftParams
 from ionet.core.features import FeatureSpec, decode, model_input
+from ionet.core.filter import StrideNoise
 from ionet.core.motion import MotionParams
 from ionet.core.recording import GRAVITY
 
@@ -241,6 +243,10 @@ class ModelRegistry:
         bias = manifest.get("gyro_bias") or {}
         self.bias_params = GyroBiasParams(**bias.get("params", {}))
         self.bias_attachments: frozenset[str] = frozenset(bias.get("attachments", ()))
+        # Each attachment's stride noise (core.filter), calibrated in cross-validation.
+        noise = (manifest.get("uncertainty") or {}).get("attachments", {})
+        self.stride_noise: defaultdict[str, StrideNoise] = defaultdict(StrideNoise)
+        self.stride_noise.update({a: StrideNoise(**v) for a, v in noise.items()})
         # The motion detector (core.motion): on unless the manifest's `motion` is null.
         motion = manifest.get("motion", {})
         self.motion_params = None if motion is None else MotionParams(**motion.get("params", {}))

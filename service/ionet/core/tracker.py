@@ -15,9 +15,10 @@ point, the pose carries on from where it was, and no motion is invented across t
 
 from __future__ import annotations
 
+import bisect
 from collections import Counter, defaultdict
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -25,8 +26,8 @@ import numpy as np
 from ionet.core.attachment import AttachmentDetector
 from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
+from ionet.core.filter import Fix, PoseFilter
 from ionet.core.gait import GaitSplice
-from ionet.core.integrate import Integrator
 from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
@@ -41,7 +42,9 @@ _HISTORY_ROWS = 4 * WINDOW
 @dataclass
 class Pose:
     """Device time of the stride's last sample; metres from the origin; psi radians CCW;
-    `moving` False where the motion detector (core.motion) held the phone still."""
+    `moving` False where the motion detector (core.motion) held the phone still; the
+    position's covariance (cxx, cxy, cyy) m^2 and the heading's sigma (core.filter), in
+    `frame` "local" (before the first fix) or "world"."""
 
     t: float
     x: float
@@ -49,6 +52,9 @@ class Pose:
     psi: float
     attachment: str
     moving: bool = True
+    cov: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sigma_heading: float = 0.0
+    frame: str = "local"
 
 
 @dataclass
@@ -120,7 +126,8 @@ class Tracker:
         )
         self.detector.set_override(attachment)
         self.resampler = Resampler()
-        self.integrator = Integrator(*initial)
+        self.filter = PoseFilter(*initial)
+        self._fixes: list[Fix] = []  # not yet due: applied at the first stride at their time
         self.drift = DriftEliminator(registry.drift_params)
         self.bias = GyroBias(registry.bias_params)
         params = registry.motion_params
@@ -159,6 +166,8 @@ class Tracker:
             "heading_corrections": self.drift.corrections,
             "bias_updates": self.bias.updates,
             "still_strides": self.motion.still_strides if self.motion else 0,
+            "fixes_used": self.filter.used,
+            "fixes_rejected": self.filter.rejected,
         }
 
     def _drop_totals(self) -> tuple[int, ...]:
@@ -180,6 +189,11 @@ class Tracker:
         if name is None:
             name = self._models[attachment] = self.registry.odometry(attachment).name
         return name
+
+    def add_fix(self, fix: Fix) -> None:
+        """A position fix, applied after the first stride that ends at or after its time (one
+        whose time has passed: after the next stride)."""
+        bisect.insort(self._fixes, fix, key=lambda f: f.t)
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
         """Take raw samples t [N], x [N, 6]; return the windows whose strides they complete."""
@@ -314,39 +328,36 @@ class Tracker:
         drift = self.registry.drift_attachments
         active = [j.moving and j.attachment in drift for j in jobs]
         dpsi = self.drift.step(out[:, 0], out[:, 1], active) if any(active) else out[:, 1]
-        xy, psi = self._integrate(jobs, out[:, 0], dpsi)
+        poses = self._integrate(jobs, out[:, 0].tolist(), np.asarray(dpsi).tolist())
         self._completed += len(jobs)
-        return [
-            Pose(job.t, p[0], p[1], h, job.attachment, job.moving)
-            for job, p, h in zip(jobs, xy.tolist(), psi.tolist(), strict=True)
-        ]
+        return poses
 
-    def _integrate(
-        self, jobs: list[WindowJob], dl: np.ndarray, dpsi: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The integrator's steps, where a stop takes back its `settled` strides: it returns to
-        the pose before them (they were still: what they walked and turned was the model's lag
-        and the gyro's bias)."""
-        cuts = [k for k, job in enumerate(jobs) if job.settled] + [len(jobs)]
-        parts_xy, parts_psi, lo = [], [], 0
-        for hi in cuts:
-            if lo < hi:
-                xy, psi = self.integrator.step(dl[lo:hi], dpsi[lo:hi])
-                parts_xy.append(xy)
-                parts_psi.append(psi)
-                if self._trail_len:
-                    keep = self._trail_len
-                    rows = np.column_stack([xy[-keep:], psi[-keep:]]).tolist()
-                    self._trail = [*self._trail, *map(tuple, rows)][-keep:]
-            if hi < len(jobs):
-                n = min(jobs[hi].settled, len(self._trail) - 1)
-                if n > 0:
-                    self.integrator.x, self.integrator.y, self.integrator.psi = self._trail[-n - 1]
-                    self._trail[-n:] = [self._trail[-n - 1]] * n
-            lo = hi
-        if len(parts_xy) <= 1:
-            return (parts_xy[0], parts_psi[0]) if parts_xy else self.integrator.step(dl, dpsi)
-        return np.concatenate(parts_xy), np.concatenate(parts_psi)
+    def _integrate(self, jobs: list[WindowJob], dl: list[float], dpsi: list[float]) -> list[Pose]:
+        """The filter's strides (core.filter) and the fixes due at each. A stop takes back its
+        `settled` strides: the pose returns to where it was before them (they were still:
+        what they walked and turned was the model's lag and the gyro's bias), but never to
+        before a fix."""
+        f, dt = self.filter, self.stride / RATE_HZ
+        noise, trail, keep = self.registry.stride_noise, self._trail, self._trail_len
+        poses = []
+        for job, length, turn in zip(jobs, dl, dpsi, strict=True):
+            n = min(job.settled, len(trail) - 1)
+            if n > 0:
+                f.x, f.y, f.psi = trail[-n - 1]
+                trail[-n:] = [trail[-n - 1]] * n
+            f.step(length, turn, dt, noise[job.attachment], job.moving)
+            if self._fixes and self._fixes[0].t <= job.t:
+                while self._fixes and self._fixes[0].t <= job.t:
+                    f.fix(self._fixes.pop(0))
+                trail.clear()
+            if keep:
+                trail.append((f.x, f.y, f.psi))
+                del trail[:-keep]
+            cov, sigma = f.cov(), f.sigma_heading()
+            poses.append(
+                Pose(job.t, f.x, f.y, f.psi, job.attachment, job.moving, cov, sigma, f.frame)
+            )
+        return poses
 
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state (the registry is not part of it)."""
@@ -354,7 +365,8 @@ class Tracker:
         tail = self._tail()
         return {
             "resampler": self.resampler.state_dict(),
-            "integrator": self.integrator.state_dict(),
+            "filter": self.filter.state_dict(),
+            "fixes": [asdict(f) for f in self._fixes],
             "drift": self.drift.state_dict(),
             "bias": self.bias.state_dict(),
             "motion": self.motion.state_dict() if self.motion else None,
@@ -373,7 +385,11 @@ class Tracker:
     def from_state(cls, state: dict[str, Any], registry: ModelRegistry) -> Tracker:
         tr = cls(registry)
         tr.resampler = Resampler.from_state(state["resampler"])
-        tr.integrator = Integrator(**state["integrator"])
+        if "filter" in state:
+            tr.filter = PoseFilter.from_state(state["filter"])
+            tr._fixes = [Fix(**f) for f in state["fixes"]]
+        else:  # states from before the filter: its mean, no uncertainty yet
+            tr.filter = PoseFilter(**state["integrator"])
         tr.drift = DriftEliminator.from_state(state["drift"])
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
@@ -434,9 +450,12 @@ def track(
     x: np.ndarray,
     attachment: str = "auto",
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    fixes: Iterable[Fix] = (),
 ) -> TrackResult:
     """A whole recording through one `Tracker`, one call per model."""
     tracker = Tracker(registry, attachment, initial)
+    for fix in fixes:
+        tracker.add_fix(fix)
     jobs = tracker.push(t, x)
     poses = tracker.complete(jobs, run_jobs(registry, jobs))
     windows = Counter(j.model for j in jobs)

@@ -15,6 +15,8 @@ from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import PRECISIONS, ModelError
 from ionet.core.split import SPLITS, select
 from ionet.core.synthetic import synthesize
+from ionet.core.with_fixes import FixPlan
+from ionet.evaluation.fixes_report import fixes_report
 from ionet.evaluation.report import aggregate_table, sequence_table, stops_table, write_json
 from ionet.evaluation.runner import Run, prepare, run_all
 
@@ -83,6 +85,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="write PNG tracks and error CDFs into this folder (needs the plots extra: "
         "pip install 'ionet[plots]')",
     )
+    p.add_argument(
+        "--fixes-every",
+        type=float,
+        metavar="S",
+        help="also score dead reckoning between position fixes drawn from the ground truth "
+        "every S seconds: the filter, PDR through it, reset at each fix (docs/uncertainty.md)",
+    )
+    p.add_argument(
+        "--fix-sigma",
+        type=float,
+        default=3.0,
+        metavar="M",
+        help="with --fixes-every: the fixes' noise, m per axis (default %(default)s)",
+    )
     p.set_defaults(run=run)
 
 
@@ -141,6 +157,10 @@ def run(args: argparse.Namespace) -> int:
     print(stops_table(records))
     for key in ("attachment", "source"):
         print(f"\nper {key}:\n{aggregate_table(records, key)}")
+    if args.fixes_every:
+        plan = FixPlan(every_s=args.fixes_every, sigma_m=args.fix_sigma)
+        print("\nbetween fixes (docs/uncertainty.md):\n")
+        print(fixes_report(recordings, plan, args.attachment, args.precision))
     if args.json:
         write_json(args.json, records)
         print(f"\nwrote {len(records)} records to {args.json}")

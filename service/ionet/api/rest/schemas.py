@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ionet.api.wire.protocol import Initial
+from ionet.api.wire.protocol import FixIn, Initial
 
 Row = Annotated[list[float], Field(min_length=7, max_length=7)]
 
@@ -21,6 +21,12 @@ class TrajectoryRequest(BaseModel):
     )
     attachment: str = Field("auto", description='"auto" or an attachment from GET /v1/models')
     initial: Initial = Field(default_factory=Initial)
+    fixes: list[FixIn] = Field(
+        default_factory=list,
+        max_length=100_000,
+        description="position fixes in the app's world frame: with any, every pose is in it "
+        "(docs/protocol.md, Fixes)",
+    )
 
 
 class PoseOut(BaseModel):
@@ -33,6 +39,11 @@ class PoseOut(BaseModel):
         description="false while the motion detector holds the phone still: the position does "
         "not move and the attachment keeps its value from before the stop",
     )
+    cov: list[float] = Field(
+        description="[cxx, cxy, cyy]: the position's covariance [m^2] (core.filter)"
+    )
+    sigma_heading: float = Field(description="the heading's 1-sigma [rad]; pi: not yet known")
+    frame: str = Field(description='"local" before the first fix, "world" from it on')
 
 
 class SegmentOut(BaseModel):
@@ -46,6 +57,8 @@ class TrajectoryResponse(BaseModel):
     segments: list[SegmentOut] = Field(description="runs of poses made with one attachment")
     model: dict[str, Any] = Field(description="manifest version, precision, models used")
     counters: dict[str, int] = Field(description="samples used and dropped, windows, switches")
+    fixes_used: int = Field(description="fixes the filter applied")
+    fixes_rejected: int = Field(description="fixes beyond the filter's gate: outliers, not applied")
 
 
 def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from starlette.requests import Request
 from ionet.api.errors import ApiError, Code
 from ionet.api.rest.schemas import TrajectoryRequest
 from ionet.api.wire.protocol import out_of_range, range_text
+from ionet.core.filter import Fix
 from ionet.core.readers.user import RecordingFormatError, parse_csv, samples_to_recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import TrackResult, track
@@ -28,6 +29,7 @@ class TrajectoryJob:
     x: np.ndarray
     attachment: str
     initial: tuple[float, float, float]
+    fixes: tuple[Fix, ...] = ()
 
 
 async def read_body(request: Request, limit: int) -> bytes:
@@ -49,9 +51,11 @@ def _code_for(err: ValidationError) -> Code:
     if first["type"] == "json_invalid":
         return Code.BAD_JSON
     field = first["loc"][0] if first["loc"] else ""
-    return {"attachment": Code.BAD_ATTACHMENT, "initial": Code.BAD_INITIAL}.get(
-        str(field), Code.BAD_SAMPLES
-    )
+    return {
+        "attachment": Code.BAD_ATTACHMENT,
+        "initial": Code.BAD_INITIAL,
+        "fixes": Code.BAD_FIX,
+    }.get(str(field), Code.BAD_SAMPLES)
 
 
 def parse_job(body: bytes, content_type: str, query: dict[str, str]) -> TrajectoryJob:
@@ -80,7 +84,8 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Traject
                 raise ApiError(_code_for(err), f"{where}: {e['msg']}") from None
             rows = np.array(req.samples, dtype=np.float64).reshape(-1, 7)
             rec = samples_to_recording(rows, keep_nonfinite=True)
-            return TrajectoryJob(rec.t, rec.imu, req.attachment, req.initial.as_tuple())
+            fixes = tuple(f.as_fix() for f in req.fixes)
+            return TrajectoryJob(rec.t, rec.imu, req.attachment, req.initial.as_tuple(), fixes)
         if media == "text/csv":
             try:
                 text = body.decode()
@@ -104,6 +109,6 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Traject
 def run(registry: ModelRegistry, job: TrajectoryJob) -> TrackResult:
     """Poses for a whole recording (blocking: inference runs here)."""
     try:
-        return track(registry, job.t, job.x, job.attachment, job.initial)
+        return track(registry, job.t, job.x, job.attachment, job.initial, job.fixes)
     except ValueError as err:  # the only ValueError of a validated job: an unknown attachment
         raise ApiError(Code.BAD_ATTACHMENT, str(err)) from None

@@ -87,6 +87,8 @@ def compute(
         "segments": [{"t0": t0, "t1": t1, "attachment": a} for t0, t1, a in result.segments],
         "model": model,
         "counters": result.counters,
+        "fixes_used": result.counters["fixes_used"],
+        "fixes_rejected": result.counters["fixes_rejected"],
     }
     # Inputs are range-checked, so a non-finite pose is a bug: a 500, never invalid JSON.
     text = json.dumps(out, allow_nan=False)

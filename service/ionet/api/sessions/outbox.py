@@ -41,6 +41,9 @@ def pose_dict(pose: Pose) -> dict[str, object]:
         "psi": pose.psi,
         "attachment": pose.attachment,
         "moving": bool(pose.moving),
+        "cov": list(pose.cov),
+        "sigma_heading": pose.sigma_heading,
+        "frame": pose.frame,
     }
 
 
@@ -51,7 +54,9 @@ def pose_text(pose: Pose) -> str:
     return (
         f'{{"type": "pose", "t": {pose.t!r}, "x": {pose.x!r}, "y": {pose.y!r}, '
         f'"psi": {pose.psi!r}, "attachment": {_quoted(pose.attachment)}, '
-        f'"moving": {"true" if pose.moving else "false"}}}'
+        f'"moving": {"true" if pose.moving else "false"}, '
+        f'"cov": [{pose.cov[0]!r}, {pose.cov[1]!r}, {pose.cov[2]!r}], '
+        f'"sigma_heading": {pose.sigma_heading!r}, "frame": "{pose.frame}"}}'
     )
 
 

@@ -27,16 +27,18 @@ WATCH_QUEUE = 600  # poses queued per watcher (a minute) before the oldest is dr
 class PoseLog:
     """One session's poses, oldest first; `evicted` counts those that fell off the bound.
 
-    Kept as columns (8 bytes per value, an attachment index and a moving flag per pose), not
-    as Pose objects: about 34 bytes a pose instead of ~250, so an hour of 200 devices is
-    245 MB, not 1.8 GB.
+    Kept as columns (8 bytes per value; an attachment index, a moving and a frame flag per
+    pose), not as Pose objects: about 67 bytes a pose instead of ~330, so an hour of 200
+    devices is 480 MB, not 2.4 GB.
     """
 
     def __init__(self, session: str) -> None:
         self.session = session
-        self.columns = tuple(array("d") for _ in range(4))  # t, x, y, psi
+        # t, x, y, psi, cxx, cxy, cyy, sigma_heading
+        self.columns = tuple(array("d") for _ in range(8))
         self.kinds = bytearray()  # index into self.attachments, per pose
         self.moving = bytearray()  # 1 moving, 0 held still by the motion detector, per pose
+        self.world = bytearray()  # 1 in the world frame (after a fix), 0 local, per pose
         self.attachments: list[str] = []
         self.evicted = 0
 
@@ -44,7 +46,7 @@ class PoseLog:
         return len(self.kinds)
 
     def extend(self, poses: list[Pose]) -> None:
-        t, x, y, psi = self.columns
+        t, x, y, psi, cxx, cxy, cyy, sh = self.columns
         for p in poses:
             if p.attachment not in self.attachments:
                 self.attachments.append(p.attachment)
@@ -52,8 +54,13 @@ class PoseLog:
             x.append(p.x)
             y.append(p.y)
             psi.append(p.psi)
+            cxx.append(p.cov[0])
+            cxy.append(p.cov[1])
+            cyy.append(p.cov[2])
+            sh.append(p.sigma_heading)
             self.kinds.append(self.attachments.index(p.attachment))
             self.moving.append(1 if p.moving else 0)
+            self.world.append(1 if p.frame == "world" else 0)
         # Trim in blocks of a tenth of the bound, so trimming costs O(1) per pose.
         excess = len(self) - LOG_POSES
         if excess >= LOG_POSES // 10:
@@ -61,6 +68,7 @@ class PoseLog:
                 del col[:excess]
             del self.kinds[:excess]
             del self.moving[:excess]
+            del self.world[:excess]
             self.evicted += excess
 
     @property
@@ -80,27 +88,31 @@ class PoseLog:
         self, after: float | None, limit: int, until: float | None = None
     ) -> tuple[list[Pose], bool]:
         """The poses of `span`, and whether more follow up to `until`."""
-        ts, xs, ys, psis = self.columns
+        ts, xs, ys, psis, cxx, cxy, cyy, sh = self.columns
         span = self.span(after, limit, until)
         end = len(self) if until is None else bisect_right(ts, until)
+        frames = ("local", "world")
         poses = [
-            Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]], self.moving[i] == 1)
+            Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]],
+                 self.moving[i] == 1, (cxx[i], cxy[i], cyy[i]), sh[i], frames[self.world[i]])
             for i in span
-        ]
+        ]  # fmt: skip
         return poses, span.stop < end
 
     def json_of(self, span: range) -> str:
         """The poses of `span` as the JSON array of GET /v1/devices/{id}/poses: the text of
         json.dumps([pose_dict(p) ...]) (floats repr'd alike), written straight from the
         columns, a fraction of the cost."""
-        ts, xs, ys, psis = self.columns
+        ts, xs, ys, psis, cxx, cxy, cyy, sh = self.columns
         names = [json.dumps(a) for a in self.attachments]
-        moving = ("false", "true")
+        moving, frames = ("false", "true"), ('"local"', '"world"')
         return (
             "["
             + ", ".join(
                 f'{{"t": {ts[i]!r}, "x": {xs[i]!r}, "y": {ys[i]!r}, "psi": {psis[i]!r}, '
-                f'"attachment": {names[self.kinds[i]]}, "moving": {moving[self.moving[i]]}}}'
+                f'"attachment": {names[self.kinds[i]]}, "moving": {moving[self.moving[i]]}, '
+                f'"cov": [{cxx[i]!r}, {cxy[i]!r}, {cyy[i]!r}], "sigma_heading": {sh[i]!r}, '
+                f'"frame": {frames[self.world[i]]}}}'
                 for i in span
             )
             + "]"

@@ -34,6 +34,7 @@ from ionet.api.sessions.checkpoints import CheckpointWriter, Write
 from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.outbox import Close, Outbox, pose_dict
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
+from ionet.core.filter import Fix
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import MIN_RATE_HZ
 from ionet.core.tracker import Pose, Tracker, WindowJob
@@ -127,8 +128,11 @@ class Session:
         if state.get("v") != STATE_VERSION or state.get("device_id") != self.device_id:
             raise ValueError("checkpoint of another version or device")
         tracker = Tracker.from_state(state["tracker"], self.registry)
-        # A checkpoint from before poses had `moving` loads as moving (the field's default).
-        unsent = [Pose(**p) for p in state["unsent"]]
+        # A checkpoint from before poses had `moving` (or the filter's fields) loads with the
+        # fields' defaults.
+        unsent = [
+            Pose(**{**p, "cov": tuple(p.get("cov", (0.0, 0.0, 0.0)))}) for p in state["unsent"]
+        ]
         self.tracker = tracker
         self.outbox.dropped = int(state["dropped_poses"])
         self.outbox.put_control({
@@ -172,6 +176,12 @@ class Session:
             self.tracker.set_attachment(value)
         except ValueError as err:
             self.report(ApiError(Code.BAD_ATTACHMENT, str(err)))
+
+    def add_fix(self, fix: Fix) -> None:
+        """A position fix (core.filter): applied at the first stride at or after its time,
+        also if that stride's window is still being inferred."""
+        assert self.tracker is not None
+        self.tracker.add_fix(fix)
 
     def new_segment(self) -> None:
         """The next sample starts a new segment (the pose carries on), whatever its time."""

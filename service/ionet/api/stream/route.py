@@ -20,6 +20,7 @@ from ionet.api.sessions.session import Session
 from ionet.api.wire.protocol import (
     DEVICE_ID,
     End,
+    FixMessage,
     FrameError,
     Hello,
     Imu,
@@ -103,6 +104,8 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         session.set_attachment(msg.value)
     elif isinstance(msg, NewSegment):
         session.new_segment()
+    elif isinstance(msg, FixMessage):
+        session.add_fix(msg.as_fix())
     elif isinstance(msg, End):
         await session.finish()
 

@@ -15,6 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.wire.layout import HEADER, RECORD, SEQ_MOD
+from ionet.core.filter import Fix
 
 DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
@@ -46,6 +47,28 @@ class Initial(BaseModel):
 
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.x, self.y, self.psi)
+
+
+class FixIn(BaseModel):
+    """A position fix in the app's world frame (metres east, north of its origin) at device
+    time `t`, with its 1-sigma radius; optionally a heading (rad CCW from east) and its sigma
+    (docs/protocol.md, "Fixes")."""
+
+    model_config = ConfigDict(strict=True, allow_inf_nan=False)
+
+    t: float = Field(ge=-1e10, le=1e10, description="device time [s], the samples' clock")
+    x: float = Field(ge=-POSITION_MAX, le=POSITION_MAX, description="metres east of the origin")
+    y: float = Field(ge=-POSITION_MAX, le=POSITION_MAX, description="metres north of the origin")
+    sigma_m: float = Field(gt=0.0, le=1e4, description="1-sigma radius of the fix [m]")
+    heading: float | None = Field(None, ge=-PSI_MAX, le=PSI_MAX, description="rad CCW from east")
+    sigma_heading: float | None = Field(None, gt=0.0, le=10.0, description="1-sigma [rad]")
+
+    def as_fix(self) -> Fix:
+        return Fix(self.t, self.x, self.y, self.sigma_m, self.heading, self.sigma_heading)
+
+
+class FixMessage(FixIn):
+    type: Literal["fix"]
 
 
 class Hello(BaseModel):
@@ -92,10 +115,10 @@ class Imu:
     x: np.ndarray
 
 
-Message = Hello | SetAttachment | End | NewSegment | Imu
+Message = Hello | SetAttachment | End | NewSegment | FixMessage | Imu
 _MODELS: dict[str, type[BaseModel]] = {
     "hello": Hello, "attachment": SetAttachment, "end": End, "new_segment": NewSegment,
-    "imu": _ImuJson,
+    "fix": FixMessage, "imu": _ImuJson,
 }  # fmt: skip
 
 

@@ -1,0 +1,194 @@
+"""Dead reckoning between fixes, scored (`ionet evaluate --fixes-every`, `ionet crossval`).
+
+Fixes are drawn from the ground truth plus Gaussian noise (a fixed seed), one every
+`every_s` from the first pose. Three ways to use them are scored on the same fixes, by their
+absolute error in the world frame (no alignment: the fixes give the frame) from the first fix:
+
+* the filter (core.filter) as the service runs it, IONet's strides in;
+* PDR's steps through the same filter;
+* "reset": the plain track moved onto each fix, and turned onto the line between the last two
+  fixes once they are far enough apart: what an app does by hand.
+
+The uncertainty is judged by coverage: the share of true positions inside a pose's 1-sigma
+(39.3 % for a 2-D Gaussian) and 2-sigma (86.5 %) ellipse, with fixes (poses whose heading
+is known) and without (the plain track, turned onto the truth as `metrics.compare` does).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ionet.core.filter import ALIGN_M, Fix, PoseFilter, StrideNoise
+from ionet.core.integrate import Trajectory
+from ionet.core.labels import positions_at
+from ionet.core.metrics import compare
+from ionet.core.recording import GroundTruth
+from ionet.core.tracker import Pose
+
+COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
+
+
+@dataclass(frozen=True)
+class FixPlan:
+    every_s: float = 60.0
+    sigma_m: float = 3.0
+    seed: int = 0
+
+
+def draw_fixes(gt: GroundTruth, t0: float, t1: float, plan: FixPlan) -> list[Fix]:
+    """Fixes at t0, t0 + every_s, ... up to t1 where the truth is valid: its position plus
+    noise of `sigma_m` per axis."""
+    rng = np.random.default_rng(plan.seed)
+    times = np.arange(t0, t1, plan.every_s)
+    xy, ok = positions_at(gt, times)
+    noise = rng.normal(0.0, plan.sigma_m, size=(len(times), 2))
+    return [
+        Fix(float(t), float(p[0] + n[0]), float(p[1] + n[1]), plan.sigma_m)
+        for t, p, n, good in zip(times, xy, noise, ok, strict=True)
+        if good
+    ]
+
+
+def absolute_ate(t: np.ndarray, xy: np.ndarray, gt: GroundTruth, since: float) -> float:
+    """RMS position error [m] against the truth, no alignment, for poses from `since`."""
+    keep = t >= since
+    truth, ok = positions_at(gt, t[keep])
+    err = xy[keep][ok] - truth[ok]
+    return float(np.sqrt(np.mean(np.sum(err * err, axis=1)))) if len(err) else math.nan
+
+
+def reset_at_fixes(track: Trajectory, fixes: list[Fix]) -> Trajectory:
+    """The plain track moved onto each fix from its time on, and turned onto the line from
+    the previous fix once both that line and the track's are ALIGN_M long."""
+    xy = track.xy.copy()
+    at = np.searchsorted(track.t, [f.t for f in fixes])  # the first pose at or after a fix
+    angle = 0.0
+    for k, (f, i) in enumerate(zip(fixes, at, strict=True)):
+        if i >= len(xy):
+            break
+        if k:
+            prev, j = fixes[k - 1], at[k - 1]
+            u = np.array([f.x - prev.x, f.y - prev.y])
+            v = track.xy[i] - track.xy[j]
+            if min(np.hypot(*u), np.hypot(*v)) >= ALIGN_M:
+                angle = math.atan2(u[1], u[0]) - math.atan2(v[1], v[0])
+        c, s = math.cos(angle), math.sin(angle)
+        rel = track.xy[i:] - track.xy[i]
+        xy[i:] = np.array([f.x, f.y]) + rel @ np.array([[c, s], [-s, c]])
+    return Trajectory(t=track.t, xy=xy, psi=track.psi)
+
+
+def filter_track(
+    track: Trajectory, fixes: list[Fix], noise: StrideNoise
+) -> tuple[Trajectory, PoseFilter]:
+    """A track's own strides (length and turn between its poses) through the filter."""
+    f, pending = PoseFilter(), list(fixes)
+    xy = np.empty_like(track.xy)
+    steps = np.diff(track.xy, axis=0, prepend=track.xy[:1])
+    heading = np.arctan2(steps[:, 1], steps[:, 0])
+    dt = np.diff(track.t, prepend=track.t[:1])
+    prev = 0.0
+    for k in range(len(track.t)):
+        dl = float(np.hypot(*steps[k]))
+        # The turn to this step's direction (steps of a standing track keep the last one).
+        turn = float((heading[k] - prev + math.pi) % (2 * math.pi) - math.pi) if dl > 0 else 0.0
+        prev = float(heading[k]) if dl > 0 else prev
+        f.step(dl, turn, float(dt[k]), noise, dl > 0)
+        while pending and pending[0].t <= track.t[k]:
+            f.fix(pending.pop(0))
+        xy[k] = (f.x, f.y)
+    return Trajectory(t=track.t, xy=xy, psi=track.psi), f
+
+
+def _within(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distances of errors [K, 2] under covariances [K, 3] (non-zero)."""
+    xx, xy, yy = cov.T
+    det = xx * yy - xy * xy
+    keep = det > 1e-12
+    e, xx, xy, yy, det = err[keep], xx[keep], xy[keep], yy[keep], det[keep]
+    return (yy * e[:, 0] ** 2 - 2 * xy * e[:, 0] * e[:, 1] + xx * e[:, 1] ** 2) / det
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How many poses were judged, and the shares inside their 1- and 2-sigma ellipses."""
+
+    n: int
+    one: float
+    two: float
+
+
+def coverage(poses: list[Pose], gt: GroundTruth, with_fixes: bool) -> Coverage:
+    """The share of true positions inside each pose's ellipses: world-frame poses whose
+    heading is known (with fixes), or every pose with the plain track turned onto the truth."""
+    t = np.array([p.t for p in poses])
+    xy = np.array([(p.x, p.y) for p in poses]).reshape(-1, 2)
+    cov = np.array([p.cov for p in poses]).reshape(-1, 3)
+    if with_fixes:
+        keep = np.array([p.frame == "world" and p.sigma_heading < 1.0 for p in poses], bool)
+        t, xy, cov = t[keep], xy[keep], cov[keep]
+    elif len(t):
+        a = compare(Trajectory(t=t, xy=xy, psi=np.zeros(len(t))), gt).alignment
+        c, s = math.cos(a.angle), math.sin(a.angle)
+        xy = a.apply(xy)
+        xx, cxy, yy = cov.T
+        cov = np.column_stack([
+            c * c * xx - 2 * c * s * cxy + s * s * yy,
+            c * s * (xx - yy) + (c * c - s * s) * cxy,
+            s * s * xx + 2 * c * s * cxy + c * c * yy,
+        ])  # fmt: skip
+    truth, ok = positions_at(gt, t)
+    d2 = _within(xy[ok] - truth[ok], cov[ok])
+    if not len(d2):
+        return Coverage(0, math.nan, math.nan)
+    return Coverage(len(d2), float(np.mean(d2 <= 1.0)), float(np.mean(d2 <= 4.0)))
+
+
+@dataclass(frozen=True)
+class FixScores:
+    """One recording with fixes: absolute ATE [m] from the first fix of the filter (IONet),
+    PDR through the same filter and reset-at-fixes (IONet's plain track); the filter's fix
+    counts; its coverage with fixes and without."""
+
+    filter: float
+    pdr_filter: float
+    reset: float
+    fixes_used: int
+    fixes_rejected: int
+    with_fixes: Coverage
+    without: Coverage
+
+
+def score_fixes(
+    plain: list[Pose],
+    fixed: list[Pose],
+    pdr: Trajectory,
+    fixes: list[Fix],
+    noise: StrideNoise,
+    gt: GroundTruth,
+    counters: dict[str, int],
+) -> FixScores:
+    """`plain` and `fixed`: the tracker's poses of one recording without and with `fixes`;
+    `pdr`: PDR's track of it; `counters`: the fixed run's."""
+    since = fixes[0].t if fixes else math.inf
+    t = np.array([p.t for p in fixed])
+    xy = np.array([(p.x, p.y) for p in fixed]).reshape(-1, 2)
+    track = Trajectory(
+        t=np.array([p.t for p in plain]),
+        xy=np.array([(p.x, p.y) for p in plain]).reshape(-1, 2),
+        psi=np.array([p.psi for p in plain]),
+    )
+    reset = reset_at_fixes(track, fixes)
+    pdr_f, _ = filter_track(pdr, fixes, noise)
+    return FixScores(
+        filter=absolute_ate(t, xy, gt, since),
+        pdr_filter=absolute_ate(pdr_f.t, pdr_f.xy, gt, since),
+        reset=absolute_ate(reset.t, reset.xy, gt, since),
+        fixes_used=counters["fixes_used"],
+        fixes_rejected=counters["fixes_rejected"],
+        with_fixes=coverage(fixed, gt, True),
+        without=coverage(plain, gt, False),
+    )

@@ -1,0 +1,70 @@
+"""`ionet evaluate --fixes-every S`: the filter between fixes against reset-at-fixes and PDR
+through the same filter, and the uncertainty's coverage (core.with_fixes)."""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter, defaultdict
+
+import numpy as np
+
+from ionet.core.baselines.pdr import pdr
+from ionet.core.ionet_method import shipped
+from ionet.core.recording import Recording
+from ionet.core.tracker import track
+from ionet.core.with_fixes import (
+    COVERAGE_1,
+    COVERAGE_2,
+    FixPlan,
+    FixScores,
+    draw_fixes,
+    score_fixes,
+)
+from ionet.evaluation.report import format_table
+
+HEADER = ("sequence", "fixes", "rejected", "filter", "pdr+filter", "reset", "filter/reset",
+          "1s fixed", "2s fixed", "1s plain", "2s plain")  # fmt: skip
+
+
+def score_recording(
+    rec: Recording, plan: FixPlan, attachment: str, precision: str | None
+) -> FixScores:
+    registry = shipped(precision)
+    hint = rec.attachment if attachment == "true" else None
+    mode = hint if hint in registry.attachments else "auto"
+    assert rec.gt is not None
+    plain = track(registry, rec.t, rec.imu, mode)
+    fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan) if plain.poses else []
+    fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
+    # PDR's steps take the noise of the attachment IONet's filter used most.
+    used = Counter(p.attachment for p in fixed.poses).most_common(1)
+    noise = registry.stride_noise[used[0][0] if used else "handheld"]
+    return score_fixes(plain.poses, fixed.poses, pdr(rec), fixes, noise, rec.gt, fixed.counters)
+
+
+def _row(name: str, s: FixScores) -> list[str | float | int]:
+    return [name, s.fixes_used + s.fixes_rejected, s.fixes_rejected, s.filter, s.pdr_filter,
+            s.reset, s.filter / s.reset if s.reset else float("nan"), s.with_fixes.one,
+            s.with_fixes.two, s.without.one, s.without.two]  # fmt: skip
+
+
+def fixes_report(
+    recordings: list[Recording], plan: FixPlan, attachment: str, precision: str | None
+) -> str:
+    """Per recording and per dataset: absolute ATE [m] from the first fix, and the shares of
+    true positions inside the 1- and 2-sigma ellipses with fixes and without."""
+    rows, by_source = [], defaultdict(list)
+    for k, rec in enumerate(recordings, 1):
+        print(f"fixes: {k}/{len(recordings)} {rec.name}", file=sys.stderr, flush=True)
+        s = score_recording(rec, plan, attachment, precision)
+        rows.append(_row(rec.name, s))
+        by_source[rec.source].append(s)
+    means: list[list[str | float | int]] = []
+    for source, scores in sorted(by_source.items()):
+        table = np.array([_row("", s)[1:] for s in scores], dtype=np.float64)
+        means.append([f"{source} (mean)", *np.nanmean(table, axis=0).tolist()])
+    return (
+        f"fixes every {plan.every_s:g} s, sigma {plan.sigma_m:g} m (seed {plan.seed}); "
+        f"ATE [m] from the first fix, no alignment; coverage: a 2-D Gaussian gives "
+        f"{COVERAGE_1:.0%} (1s) and {COVERAGE_2:.0%} (2s)\n\n" + format_table(HEADER, rows + means)
+    )

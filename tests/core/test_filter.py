@@ -1,0 +1,77 @@
+"""The pose filter: dead reckoning with an honest covariance, fixes, the heading found between
+two fixes, outliers rejected."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+
+from ionet.core.filter import Fix, PoseFilter, StrideNoise
+from ionet.core.integrate import integrate
+
+NOISE = StrideNoise(length_rel=0.1, heading=0.01, bias0=0.003)
+
+
+def walk(f: PoseFilter, dl: list[float], dpsi: list[float]) -> list[tuple[float, float]]:
+    out = []
+    for length, turn in zip(dl, dpsi, strict=True):
+        f.step(length, turn, 0.1, NOISE, True)
+        out.append((f.x, f.y))
+    return out
+
+
+def test_without_fixes_the_mean_is_the_integration_and_the_covariance_grows() -> None:
+    rng = np.random.default_rng(0)
+    dl, dpsi = rng.uniform(0.05, 0.15, 300), rng.normal(0, 0.02, 300)
+    f = PoseFilter()
+    traces = []
+    for length, turn in zip(dl, dpsi, strict=True):
+        f.step(float(length), float(turn), 0.1, NOISE, True)
+        traces.append(f.P[0] + f.P[5])
+    ref = integrate(np.arange(300), dl, dpsi)
+    np.testing.assert_allclose([f.x, f.y, f.psi], [*ref.xy[-1], ref.psi[-1]], rtol=1e-12)
+    assert all(b > a for a, b in itertools.pairwise(traces)) and f.frame == "local"
+    still = PoseFilter()
+    still.step(0.0, 0.0, 0.1, NOISE, False)
+    assert still.cov() == (0.0, 0.0, 0.0)  # a still stride adds no position noise
+
+
+def test_two_fixes_find_the_heading_and_later_fixes_shrink_the_uncertainty() -> None:
+    f = PoseFilter()  # the local frame faces +x; the walk really goes north-east
+    truth = np.array([[10.0, 20.0]]) + np.outer(np.arange(1, 601) * 0.1, [0.6, 0.8])
+    rng = np.random.default_rng(1)
+    errors = []
+    for k in range(600):
+        f.step(0.1, 0.0, 0.1, NOISE, True)
+        if k % 100 == 0:
+            fx, fy = truth[k] + rng.normal(0, 1.0, 2)
+            assert f.fix(Fix(0.0, float(fx), float(fy), 1.0))
+        errors.append(math.hypot(f.x - truth[k, 0], f.y - truth[k, 1]))
+    assert f.frame == "world" and f.aligned and f.used == 6
+    assert abs(f.psi - math.atan2(0.8, 0.6)) < 0.1
+    assert max(errors[150:]) < 3.0 and errors[99] > 5.0  # unaligned until the second fix
+    assert f.sigma_heading() < 0.3 and f.P[0] < 4.0  # was pi before the second fix
+
+
+def test_an_outlier_is_rejected_and_counted_and_the_track_does_not_jump() -> None:
+    f = PoseFilter()
+    for k in range(300):
+        f.step(0.1, 0.0, 0.1, NOISE, True)
+        if k in (0, 100, 200):
+            assert f.fix(Fix(0.0, 0.1 * (k + 1), 0.0, 1.0))
+    before = (f.x, f.y)
+    assert not f.fix(Fix(0.0, f.x + 50.0, f.y, 3.0))  # 50 m off
+    assert f.rejected == 1 and f.used == 3 and (f.x, f.y) == before
+
+
+def test_a_fix_with_a_heading_aligns_at_once_and_the_state_round_trips() -> None:
+    f = PoseFilter()
+    walk(f, [0.1] * 50, [0.0] * 50)
+    f.fix(Fix(0.0, 100.0, 50.0, 2.0, heading=math.pi / 2, sigma_heading=0.05))
+    walk(f, [0.1] * 100, [0.0] * 100)
+    assert f.aligned and abs(f.x - 100.0) < 1e-9 and abs(f.y - 60.0) < 1e-6
+    again = PoseFilter.from_state(json.loads(json.dumps(f.state_dict())))
+    assert again == f
