@@ -139,7 +139,8 @@ async def server_csv(poses: list[dict[str, Any]]) -> str:
 
 def parsed(csv: str) -> list[list[Any]]:
     header, *rows = (line.split(",") for line in csv.splitlines())
-    return [header, *([*map(float, r[:4]), r[4], int(r[5])] for r in rows)]
+    return [header, *([*map(float, r[:4]), r[4], int(r[5]), *map(float, r[6:10]), int(r[10])]
+                      for r in rows)]  # fmt: skip
 
 
 @pytest.mark.parametrize(
