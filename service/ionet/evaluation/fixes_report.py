@@ -4,6 +4,7 @@ through the same filter, and the uncertainty's coverage (core.with_fixes)."""
 from __future__ import annotations
 
 import sys
+import warnings
 from collections import Counter, defaultdict
 
 import numpy as np
@@ -62,7 +63,9 @@ def fixes_report(
     means: list[list[str | float | int]] = []
     for source, scores in sorted(by_source.items()):
         table = np.array([_row("", s)[1:] for s in scores], dtype=np.float64)
-        means.append([f"{source} (mean)", *np.nanmean(table, axis=0).tolist()])
+        with warnings.catch_warnings():  # a column no recording defines stays NaN, shown "-"
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means.append([f"{source} (mean)", *np.nanmean(table, axis=0).tolist()])
     return (
         f"fixes every {plan.every_s:g} s, sigma {plan.sigma_m:g} m (seed {plan.seed}); "
         f"ATE [m] from the first fix, no alignment; coverage: a 2-D Gaussian gives "
