@@ -8,10 +8,10 @@ stride noise (`StrideNoise`, from cross-validated residuals: docs/uncertainty.md
 
 Frames: until a session's first fix its poses are in the local frame (the start is the
 origin, its heading 0, both known exactly). A fix puts them in the app's world frame: the
-first one sets the position, and the heading, unknown until then, is found from the walk
-between two fixes (the angle between the dead-reckoned and the fixed displacement, once they
-are `ALIGN_M` apart) or from a fix's own heading. Until that alignment every pose's
-covariance holds the unknown heading (a circle growing with the distance walked). A fix
+first one sets the position; the heading, unknown until then, comes from the dead reckoning
+fitted onto every fix so far (core.world_fit: a rotation known once its sigma is under
+0.2 rad) or from a fix's own heading. Until then each pose's covariance holds the fit's
+uncertainty (with one fix, a circle growing with the distance walked). From then on a fix
 whose innovation lies beyond the gate is rejected and counted, never applied.
 
 Written with plain floats: a stride is a few dozen multiplications, where numpy's per-call
@@ -24,10 +24,9 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from ionet.core.world_fit import ALIGNED_RAD, WorldFit
+
 GATE = 13.82  # squared Mahalanobis distance of a position fix: chi-square, 2 dof, p = 0.999
-ALIGN_M = 5.0  # walked between two fixes before the heading is taken from them
-UNALIGNED_VAR = math.pi**2  # heading variance while the world heading is unknown (rad^2)
-ALIGN_WALK_REL = 0.05  # the dead reckoning's error over an alignment walk, per metre walked
 
 
 @dataclass(frozen=True)
@@ -77,8 +76,10 @@ class PoseFilter:
     P: list[float] = field(default_factory=lambda: [0.0] * 16)
     frame: str = "local"
     aligned: bool = True  # the heading is known in the current frame
-    anchor: list[float] | None = None  # (x, y) of the first world fix, before alignment
-    walked: float = 0.0  # dead-reckoned distance since the anchor
+    # Until it is (world frame): the dead reckoning in the frame it had before the first fix
+    # (x, y, psi) and its fit onto the fixes so far.
+    raw: list[float] | None = None
+    fit: WorldFit | None = None
     used: int = 0
     rejected: int = 0
     started: bool = False  # the bias prior is in P (set at the first stride)
@@ -119,24 +120,19 @@ class PoseFilter:
             for i in range(4)
             for j in range(4)
         ]
-        self.walked += abs(dl)
+        if self.raw is not None:
+            rx, ry, rpsi = self.raw
+            rpsi += dpsi - self.b * dt
+            self.raw = [rx + dl * math.cos(rpsi), ry + dl * math.sin(rpsi), rpsi]
         self.x, self.y, self.psi = self.x + dl * c, self.y + dl * s, psi
 
     def fix(self, f: Fix) -> bool:
         """Apply a fix; False where the gate rejected it (counted)."""
-        r = f.sigma_m**2
         if self.frame == "local" or not self.aligned:
-            if self.frame == "world" and self._displaced(f):
-                self._align_by_walk(f)  # then updated as any fix, below
-            else:
-                # The world frame begins here (or begins again: the heading is still
-                # unknown): the position is the fix's, the heading's variance the unknown's.
-                self._anchor(f)
-                if f.heading is not None:
-                    self._align_heading(f.heading, f.sigma_heading or 0.1)
-                self.used += 1
-                return True
-        if not self._update_position(f.x, f.y, r):
+            self._place(f)
+            self.used += 1
+            return True
+        if not self._update_position(f.x, f.y, f.sigma_m**2):
             self.rejected += 1
             return False
         if f.heading is not None:
@@ -144,44 +140,26 @@ class PoseFilter:
         self.used += 1
         return True
 
-    def _anchor(self, f: Fix) -> None:
-        bias_var = self.P[15]
-        self.P = [0.0] * 16
-        self.P[0] = self.P[5] = f.sigma_m**2
-        self.P[10], self.P[15] = UNALIGNED_VAR, bias_var
-        self.frame, self.x, self.y = "world", f.x, f.y
-        self.aligned, self.anchor, self.walked = False, [f.x, f.y], 0.0
-
-    def _displaced(self, f: Fix) -> bool:
-        """Whether the walk since the anchor and the fix's offset from it are both long
-        enough to give the heading."""
-        assert self.anchor is not None
-        ax, ay = self.anchor
-        far = max(ALIGN_M, 3.0 * f.sigma_m)
-        return math.hypot(self.x - ax, self.y - ay) >= far and math.hypot(f.x - ax, f.y - ay) >= far
-
-    def _align_heading(self, heading: float, sigma: float) -> None:
-        self.psi += (heading - self.psi + math.pi) % (2 * math.pi) - math.pi
-        self.P[10] = sigma**2
-        self.aligned, self.anchor = True, None
-
-    def _align_by_walk(self, f: Fix) -> None:
-        """Turn the track since the anchor about it so that its displacement points at the
-        fix; the heading's variance from both fixes' and the walk's errors over the distance."""
-        assert self.anchor is not None
-        ax, ay = self.anchor
-        vx, vy, ux, uy = self.x - ax, self.y - ay, f.x - ax, f.y - ay
-        d = math.atan2(uy, ux) - math.atan2(vy, vx)
-        c, s = math.cos(d), math.sin(d)
-        self.x, self.y, self.psi = ax + c * vx - s * vy, ay + s * vx + c * vy, self.psi + d
-        walk_var = (ALIGN_WALK_REL * self.walked) ** 2  # the dead reckoning's own error
-        pos_var = f.sigma_m**2 + walk_var  # the anchor's error and the walk's
-        heading_var = (2 * f.sigma_m**2 + walk_var) / (ux * ux + uy * uy)
+    def _place(self, f: Fix) -> None:
+        """Before the heading is known: the dead reckoning fitted onto every fix so far
+        (core.world_fit), the heading taken as known once the fit's rotation is good."""
+        if self.raw is None or self.fit is None:  # the first fix: the world frame begins
+            self.raw, self.fit, self.frame = [self.x, self.y, self.psi], WorldFit(), "world"
+            self.aligned = False
+        rx, ry, rpsi = self.raw
+        self.fit.add(rx, ry, f.x, f.y, f.sigma_m)
+        if f.heading is not None:
+            turn = f.heading - rpsi
+            self.fit.angle = (turn + math.pi) % (2 * math.pi) - math.pi
+            self.fit.var = (f.sigma_heading or 0.1) ** 2
+        self.x, self.y, pos_var = self.fit.place(rx, ry)
+        self.psi = rpsi + self.fit.angle
         bias_var = self.P[15]
         self.P = [0.0] * 16
         self.P[0] = self.P[5] = pos_var
-        self.P[10], self.P[15] = heading_var, bias_var
-        self.aligned, self.anchor = True, None
+        self.P[10], self.P[15] = self.fit.var, bias_var
+        if self.fit.var <= ALIGNED_RAD**2:
+            self.aligned, self.raw, self.fit = True, None, None
 
     def _update_position(self, zx: float, zy: float, r: float) -> bool:
         P = self.P
@@ -229,4 +207,5 @@ class PoseFilter:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> PoseFilter:
-        return cls(**{**state, "P": list(state["P"])})
+        fit = state.get("fit")
+        return cls(**{**state, "P": list(state["P"]), "fit": fit and WorldFit(**fit)})

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ionet.core.filter import ALIGN_M, Fix, PoseFilter, StrideNoise
+from ionet.core.filter import Fix, PoseFilter, StrideNoise
 from ionet.core.integrate import Trajectory
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare
@@ -29,6 +29,7 @@ from ionet.core.recording import GroundTruth
 from ionet.core.tracker import Pose
 
 COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
+ALIGN_M = 5.0  # reset: the line between two fixes turns the track once both are this long
 
 
 @dataclass(frozen=True)
