@@ -28,6 +28,7 @@ from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
 from ionet.core.filter import Fix, PoseFilter
 from ionet.core.gait import GaitSplice
+from ionet.core.geodetic import FixFrame, GeoFix
 from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
@@ -128,6 +129,7 @@ class Tracker:
         self.resampler = Resampler()
         self.filter = PoseFilter(*initial)
         self._fixes: list[Fix] = []  # not yet due: applied at the first stride at their time
+        self.fix_frame = FixFrame()  # the fixes' kind, and a geodetic frame's anchor
         self.drift = DriftEliminator(registry.drift_params)
         self.bias = GyroBias(registry.bias_params)
         params = registry.motion_params
@@ -190,10 +192,17 @@ class Tracker:
             name = self._models[attachment] = self.registry.odometry(attachment).name
         return name
 
-    def add_fix(self, fix: Fix) -> None:
+    @property
+    def anchor(self) -> tuple[float, float] | None:
+        """(lat, lon) of the world frame's origin where the fixes are geodetic (core.geodetic)."""
+        anchor = self.fix_frame.anchor
+        return None if anchor is None else (anchor[0], anchor[1])
+
+    def add_fix(self, fix: Fix | GeoFix) -> None:
         """A position fix, applied after the first stride that ends at or after its time (one
-        whose time has passed: after the next stride)."""
-        bisect.insort(self._fixes, fix, key=lambda f: f.t)
+        whose time has passed: after the next stride). A geodetic one is turned into metres
+        at once; MixedFixes (a ValueError) for a fix of the other kind than the first."""
+        bisect.insort(self._fixes, self.fix_frame.metric(fix), key=lambda f: f.t)
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
         """Take raw samples t [N], x [N, 6]; return the windows whose strides they complete."""
@@ -367,6 +376,7 @@ class Tracker:
             "resampler": self.resampler.state_dict(),
             "filter": self.filter.state_dict(),
             "fixes": [asdict(f) for f in self._fixes],
+            "fix_frame": asdict(self.fix_frame),
             "drift": self.drift.state_dict(),
             "bias": self.bias.state_dict(),
             "motion": self.motion.state_dict() if self.motion else None,
@@ -388,6 +398,10 @@ class Tracker:
         if "filter" in state:
             tr.filter = PoseFilter.from_state(state["filter"])
             tr._fixes = [Fix(**f) for f in state["fixes"]]
+            if "fix_frame" in state:
+                tr.fix_frame = FixFrame(**state["fix_frame"])
+            elif tr.filter.used or tr.filter.rejected or tr._fixes:  # from before geodetic ones
+                tr.fix_frame = FixFrame("metric")
         else:  # states from before the filter: its mean, no uncertainty yet
             tr.filter = PoseFilter(**state["integrator"])
         tr.drift = DriftEliminator.from_state(state["drift"])
@@ -436,12 +450,14 @@ def segments_of(poses: list[Pose]) -> list[tuple[float, float, str]]:
 @dataclass
 class TrackResult:
     """A whole recording's poses, attachment segments (t0, t1, attachment), the tracker's
-    counters and the number of windows each model ran."""
+    counters, the number of windows each model ran and, where the fixes were geodetic, the
+    world frame's anchor (lat, lon)."""
 
     poses: list[Pose]
     segments: list[tuple[float, float, str]]
     counters: dict[str, int]
     windows: Counter[str]
+    anchor: tuple[float, float] | None
 
 
 def track(
@@ -450,7 +466,7 @@ def track(
     x: np.ndarray,
     attachment: str = "auto",
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
-    fixes: Iterable[Fix] = (),
+    fixes: Iterable[Fix | GeoFix] = (),
 ) -> TrackResult:
     """A whole recording through one `Tracker`, one call per model."""
     tracker = Tracker(registry, attachment, initial)
@@ -459,4 +475,4 @@ def track(
     jobs = tracker.push(t, x)
     poses = tracker.complete(jobs, run_jobs(registry, jobs))
     windows = Counter(j.model for j in jobs)
-    return TrackResult(poses, segments_of(poses), tracker.counters, windows)
+    return TrackResult(poses, segments_of(poses), tracker.counters, windows, tracker.anchor)
