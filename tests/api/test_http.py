@@ -108,6 +108,7 @@ def test_openapi_documents_trajectory_bodies(server: Server) -> None:
     assert "$defs" not in json.dumps(schema)
     assert set(schema["properties"]) == {"samples", "attachment", "initial", "fixes"}
     assert {"200", "400", "413", "415", "422", "503"} <= set(op["responses"])
+    assert "bad_fix" in op["responses"]["422"]["description"]
 
 
 def test_openapi_lists_the_token_refusals_of_every_http_endpoint(server: Server) -> None:

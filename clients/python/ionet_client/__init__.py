@@ -12,10 +12,12 @@ from ionet_client.errors import (
     TrajectoryError,
 )
 from ionet_client.messages import (
+    Anchor,
     DevicePoses,
     Dropped,
     End,
     Error,
+    FrameAnchor,
     ModelInfo,
     Pose,
     PoseMessage,
@@ -37,12 +39,14 @@ from ionet_client.wire import binary_frame, json_frame
 __version__ = "0.1.0"
 __all__ = [
     "NO_RETRY",
+    "Anchor",
     "AsyncRestClient",
     "Backoff",
     "DevicePoses",
     "Dropped",
     "End",
     "Error",
+    "FrameAnchor",
     "IonetError",
     "ModelInfo",
     "Pose",

@@ -74,7 +74,16 @@ class Error(_ErrorBase, total=False):
     retry_after_s: float  # on `overloaded` and `not_ready`: wait this long before retrying
 
 
-ServerMessage = Ready | PoseMessage | Dropped | End | Error
+class FrameAnchor(TypedDict):
+    """Once the session's first geodetic fix (lat, lon) arrives, and after a resumed `ready`:
+    the world frame's origin; poses are metres east (x) and north (y) of it."""
+
+    type: Literal["frame_anchor"]
+    lat: float
+    lon: float
+
+
+ServerMessage = Ready | PoseMessage | Dropped | End | Error | FrameAnchor
 
 
 class Watching(TypedDict):
@@ -106,13 +115,20 @@ class TrajectoryModel(TypedDict):
     models: list[ModelInfo]
 
 
+class Anchor(TypedDict):
+    lat: float
+    lon: float
+
+
 class Trajectory(TypedDict):
-    """The answer of `POST /v1/trajectory`."""
+    """The answer of `POST /v1/trajectory`; `anchor` (None but with geodetic fixes) is the
+    world frame's origin: poses are metres east, north of it. Older servers send none."""
 
     poses: list[Pose]
     segments: list[Segment]
     model: TrajectoryModel
     counters: dict[str, int]
+    anchor: NotRequired[Anchor | None]
 
 
 class DevicePoses(TypedDict):

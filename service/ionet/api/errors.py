@@ -23,6 +23,7 @@ class Code(StrEnum):
     SEQ_GAP = "seq_gap"
     SPARSE_GAP = "sparse_gap"
     OUT_OF_RANGE = "out_of_range"
+    BAD_FIX = "bad_fix"
     # End a stream.
     BAD_DEVICE_ID = "bad_device_id"
     BAD_HELLO = "bad_hello"
@@ -45,7 +46,6 @@ class Code(StrEnum):
     # REST only.
     BAD_SAMPLES = "bad_samples"
     BAD_INITIAL = "bad_initial"
-    BAD_FIX = "bad_fix"
     TOO_LARGE = "too_large"
     UNSUPPORTED_MEDIA_TYPE = "unsupported_media_type"
     # HTTP ingest and device poses.
@@ -83,6 +83,7 @@ TABLE: dict[Code, ErrorRow] = {
     Code.SEQ_GAP: _BAD_INPUT,
     Code.SPARSE_GAP: _BAD_INPUT,
     Code.OUT_OF_RANGE: _BAD_INPUT,
+    Code.BAD_FIX: _BAD_VALUE,
     Code.BAD_DEVICE_ID: _BAD_INPUT,
     # 1003 and 1009 name these more precisely than 1008, and clients treat them as fatal.
     Code.BAD_HELLO: ErrorRow(s.HTTP_422_UNPROCESSABLE_CONTENT, s.WS_1003_UNSUPPORTED_DATA),
@@ -103,7 +104,6 @@ TABLE: dict[Code, ErrorRow] = {
     Code.BAD_ORIGIN: _FORBIDDEN,
     Code.BAD_SAMPLES: _BAD_INPUT,
     Code.BAD_INITIAL: _BAD_VALUE,
-    Code.BAD_FIX: _BAD_VALUE,
     Code.TOO_LARGE: ErrorRow(s.HTTP_413_CONTENT_TOO_LARGE, s.WS_1009_MESSAGE_TOO_BIG),
     Code.UNSUPPORTED_MEDIA_TYPE: ErrorRow(
         s.HTTP_415_UNSUPPORTED_MEDIA_TYPE, s.WS_1003_UNSUPPORTED_DATA

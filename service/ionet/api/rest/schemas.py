@@ -24,8 +24,9 @@ class TrajectoryRequest(BaseModel):
     fixes: list[FixIn] = Field(
         default_factory=list,
         max_length=100_000,
-        description="position fixes in the app's world frame: with any, every pose is in it "
-        "(docs/protocol.md, Fixes)",
+        description="position fixes, all metric (x, y in the app's world frame) or all "
+        "geodetic (lat, lon: the world frame is east, north of the first): with any, every pose "
+        "is in that frame (docs/protocol.md, Fixes)",
     )
 
 
@@ -46,6 +47,11 @@ class PoseOut(BaseModel):
     frame: str = Field(description='"local" before the first fix, "world" from it on')
 
 
+class AnchorOut(BaseModel):
+    lat: float = Field(description="degrees north (WGS84)")
+    lon: float = Field(description="degrees east (WGS84)")
+
+
 class SegmentOut(BaseModel):
     t0: float
     t1: float
@@ -59,6 +65,10 @@ class TrajectoryResponse(BaseModel):
     counters: dict[str, int] = Field(description="samples used and dropped, windows, switches")
     fixes_used: int = Field(description="fixes the filter applied")
     fixes_rejected: int = Field(description="fixes beyond the filter's gate: outliers, not applied")
+    anchor: AnchorOut | None = Field(
+        description="with geodetic fixes, the first one's position: the world frame's origin "
+        "(x east, y north of it, in metres); null without",
+    )
 
 
 def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.rest.schemas import TrajectoryRequest
 from ionet.api.wire.protocol import out_of_range, range_text
 from ionet.core.filter import Fix
+from ionet.core.geodetic import GeoFix, MixedFixes
 from ionet.core.readers.user import RecordingFormatError, csv_samples, samples_to_recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import TrackResult, track
@@ -29,7 +30,7 @@ class TrajectoryJob:
     x: np.ndarray
     attachment: str
     initial: tuple[float, float, float]
-    fixes: tuple[Fix, ...] = ()
+    fixes: tuple[Fix | GeoFix, ...] = ()
     # A CSV body's row of each sample, as a spreadsheet numbers them; None: JSON `samples`.
     rows: np.ndarray | None = None
 
@@ -119,5 +120,7 @@ def run(registry: ModelRegistry, job: TrajectoryJob) -> TrackResult:
     """Poses for a whole recording (blocking: inference runs here)."""
     try:
         return track(registry, job.t, job.x, job.attachment, job.initial, job.fixes)
-    except ValueError as err:  # the only ValueError of a validated job: an unknown attachment
+    except MixedFixes as err:
+        raise ApiError(Code.BAD_FIX, f"fixes: {err}") from None
+    except ValueError as err:  # the other ValueError of a validated job: an unknown attachment
         raise ApiError(Code.BAD_ATTACHMENT, str(err)) from None

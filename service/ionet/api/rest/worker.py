@@ -87,6 +87,7 @@ def compute(
         result = run(_registry, job)
     except ApiError as err:
         return Refusal(err.code, err.message)
+    anchor = result.anchor  # with geodetic fixes: the world frame's origin
     out = {
         "poses": [pose_dict(p) for p in result.poses],  # the fields of a stream's poses
         "segments": [{"t0": t0, "t1": t1, "attachment": a} for t0, t1, a in result.segments],
@@ -94,6 +95,7 @@ def compute(
         "counters": result.counters,
         "fixes_used": result.counters["fixes_used"],
         "fixes_rejected": result.counters["fixes_rejected"],
+        "anchor": None if anchor is None else {"lat": anchor[0], "lon": anchor[1]},
     }
     # Inputs are range-checked, so a non-finite pose is a bug: a 500, never invalid JSON.
     text = json.dumps(out, allow_nan=False)

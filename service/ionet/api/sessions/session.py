@@ -35,6 +35,7 @@ from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.outbox import Close, Outbox, pose_dict
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.filter import Fix
+from ionet.core.geodetic import GeoFix, MixedFixes
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import MIN_RATE_HZ
 from ionet.core.tracker import Pose, Tracker, WindowJob
@@ -139,6 +140,8 @@ class Session:
             "type": "ready", "session": self.id, **info, "resumed": True,
             "resume_t": state["resume_t"],
         })  # fmt: skip
+        if tracker.anchor is not None:  # told again: the client may not have kept it
+            self.outbox.put_control(frame_anchor(tracker.anchor))
         self.outbox.put_poses(unsent, time.monotonic())
         self._completer = asyncio.create_task(self._complete())
 
@@ -177,11 +180,19 @@ class Session:
         except ValueError as err:
             self.report(ApiError(Code.BAD_ATTACHMENT, str(err)))
 
-    def add_fix(self, fix: Fix) -> None:
+    def add_fix(self, fix: Fix | GeoFix) -> None:
         """A position fix (core.filter): applied at the first stride at or after its time,
-        also if that stride's window is still being inferred."""
+        also if that stride's window is still being inferred. The session's first geodetic
+        fix anchors its world frame: `frame_anchor` tells the client where."""
         assert self.tracker is not None
-        self.tracker.add_fix(fix)
+        anchored = self.tracker.anchor
+        try:
+            self.tracker.add_fix(fix)
+        except MixedFixes as err:
+            self.report(ApiError(Code.BAD_FIX, str(err)))
+            return
+        if anchored is None and self.tracker.anchor is not None:
+            self.outbox.put_control(frame_anchor(self.tracker.anchor))
 
     def new_segment(self) -> None:
         """The next sample starts a new segment (the pose carries on), whatever its time."""
@@ -378,6 +389,11 @@ class Session:
         if self._completer is not None:
             self._completer.cancel()
         self._forget_pending()
+
+
+def frame_anchor(anchor: tuple[float, float]) -> dict[str, object]:
+    """The message giving a geodetic world frame's origin (docs/protocol.md, "Fixes")."""
+    return {"type": "frame_anchor", "lat": anchor[0], "lon": anchor[1]}
 
 
 async def _first(*events: asyncio.Event) -> None:

@@ -11,11 +11,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.wire.layout import HEADER, RECORD, SEQ_MOD
 from ionet.core.filter import Fix
+from ionet.core.geodetic import GeoFix
 
 DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
@@ -50,20 +51,39 @@ class Initial(BaseModel):
 
 
 class FixIn(BaseModel):
-    """A position fix in the app's world frame (metres east, north of its origin) at device
-    time `t`, with its 1-sigma radius; optionally a heading (rad CCW from east) and its sigma
-    (docs/protocol.md, "Fixes")."""
+    """A position fix at device time `t` with its 1-sigma radius: metres east `x` and north `y`
+    of the app's world frame, or `lat`, `lon` (degrees, WGS84; the world frame is then east,
+    north of the first such fix), exactly one of the two pairs; optionally a heading (rad CCW
+    from east) and its sigma (docs/protocol.md, "Fixes")."""
 
     model_config = ConfigDict(strict=True, allow_inf_nan=False)
 
     t: float = Field(ge=-1e10, le=1e10, description="device time [s], the samples' clock")
-    x: float = Field(ge=-POSITION_MAX, le=POSITION_MAX, description="metres east of the origin")
-    y: float = Field(ge=-POSITION_MAX, le=POSITION_MAX, description="metres north of the origin")
+    x: float | None = Field(
+        None, ge=-POSITION_MAX, le=POSITION_MAX, description="metres east of the origin"
+    )
+    y: float | None = Field(
+        None, ge=-POSITION_MAX, le=POSITION_MAX, description="metres north of the origin"
+    )
+    lat: float | None = Field(None, ge=-90.0, le=90.0, description="degrees north (WGS84)")
+    lon: float | None = Field(None, ge=-180.0, le=180.0, description="degrees east (WGS84)")
     sigma_m: float = Field(gt=0.0, le=1e4, description="1-sigma radius of the fix [m]")
     heading: float | None = Field(None, ge=-PSI_MAX, le=PSI_MAX, description="rad CCW from east")
     sigma_heading: float | None = Field(None, gt=0.0, le=10.0, description="1-sigma [rad]")
 
-    def as_fix(self) -> Fix:
+    @model_validator(mode="after")
+    def _one_pair(self) -> FixIn:
+        metric = (self.x is not None, self.y is not None)
+        geodetic = (self.lat is not None, self.lon is not None)
+        if {metric, geodetic} != {(True, True), (False, False)}:
+            raise ValueError("give x and y (metres) or lat and lon (degrees): exactly one pair")
+        return self
+
+    def as_fix(self) -> Fix | GeoFix:
+        if self.lat is not None and self.lon is not None:
+            return GeoFix(self.t, self.lat, self.lon, self.sigma_m, self.heading,
+                          self.sigma_heading)  # fmt: skip
+        assert self.x is not None and self.y is not None  # one pair: _one_pair
         return Fix(self.t, self.x, self.y, self.sigma_m, self.heading, self.sigma_heading)
 
 
@@ -195,7 +215,7 @@ def parse_text(text: str) -> Message:
     try:
         msg = model.model_validate(doc)
     except ValidationError as err:
-        code = Code.BAD_HELLO if model is Hello else Code.BAD_FRAME
+        code = {Hello: Code.BAD_HELLO, FixMessage: Code.BAD_FIX}.get(model, Code.BAD_FRAME)
         raise FrameError(code, _first_error(err), seq, rows) from None
     if not isinstance(msg, _ImuJson):
         return msg  # type: ignore[return-value]
