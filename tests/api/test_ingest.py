@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pymap3d
 import pytest
 from websockets.asyncio.client import connect as ws_connect
 
@@ -320,3 +321,45 @@ def test_a_big_push_is_read_by_a_worker_alike(server: Server) -> None:
     whole["payload"][5]["values"]["x"] = "1e999"
     bad = server.post("/v1/ingest/sensor-logger?device_id=big-bad", content=json.dumps(whole))
     assert (bad.status_code, bad.json()["code"]) == (400, "bad_samples"), bad.text
+
+
+LAT0, LON0 = 51.7520, -1.2577
+
+
+def test_location_entries_become_fixes_in_the_world_frame(
+    server: Server, samples: tuple[np.ndarray, np.ndarray]
+) -> None:
+    """Location entries on the walk's dead reckoning every 4 s, one without an accuracy and one
+    with iOS's invalid -1 (skipped, counted): the poses read back are REST's for the same
+    geodetic fixes, in the world frame from the first fix on."""
+    ns, rows = samples
+    plain = rest_poses(server, rows)
+    batches = pushes(ns, rows, ios=False)
+    fixes = []
+    for j in (1, 5, 9, 13, 17):  # the pose of stride 10j - 1 ends at sample 100j, 1 s apart
+        east, north = (plain[10 * j - 1][k] - plain[9][k] for k in ("x", "y"))
+        lat, lon, _ = pymap3d.enu2geodetic(east, north, 0.0, LAT0, LON0, 0.0)
+        values = {"latitude": float(lat), "longitude": float(lon), "altitude": 60.0,
+                  "horizontalAccuracy": 2.0, "speed": 1.2, "bearing": 10.0}  # fmt: skip
+        batches[j]["payload"].append({"name": "location", "time": int(ns[100 * j]),
+                                      "values": values})  # fmt: skip
+        fixes.append({"t": int(ns[100 * j]) / 1e9, "lat": float(lat), "lon": float(lon),
+                      "sigma_m": 2.0})  # fmt: skip
+    unusable = {"latitude": LAT0, "longitude": LON0}
+    batches[3]["payload"].append({"name": "location", "time": int(ns[300]), "values": unusable})
+    batches[7]["payload"].append({"name": "location", "time": int(ns[700]),
+                                  "values": {**unusable, "horizontalAccuracy": -1.0}})  # fmt: skip
+    answers = [
+        server.post("/v1/ingest/sensor-logger?device_id=geo-logger", json=b).json() for b in batches
+    ]
+    assert sum(a["fixes"] for a in answers) == 5 and sum(a["fixes_skipped"] for a in answers) == 2
+    assert answers[1]["fixes"] == 1 and answers[1]["ignored"] == 1  # the orientation entry
+    r = server.post("/v1/trajectory", json={"samples": rows.tolist(), "fixes": fixes})
+    assert r.status_code == 200, r.text[:300]
+    assert r.json()["anchor"] == {"lat": fixes[0]["lat"], "lon": fixes[0]["lon"]}
+    want = r.json()["poses"]
+    got = poll_poses(server, "geo-logger", len(want))["poses"]
+    assert_same_poses(got, want)
+    assert [p["frame"] for p in got] == [p["frame"] for p in want]
+    assert {p["frame"] for p in got if p["t"] >= fixes[0]["t"]} == {"world"}
+    assert got[0]["frame"] == "local"

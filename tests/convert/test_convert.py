@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -108,3 +109,32 @@ def test_unreadable_sources_get_clear_errors(
     assert error(folder) == "Accelerometer.csv row 3, column 3 (y): 'two' is not a number"
     (folder / "Accelerometer.csv").write_text("time,z,y,x\n1,1,2\n")
     assert error(folder) == "Accelerometer.csv row 2 has 3 values, the header 4"
+
+
+def test_an_exports_locations_become_the_json_bodys_geodetic_fixes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Location.csv rows (the app's columns) with a usable accuracy become fixes at their
+    times; rows without one are skipped and counted. A CSV output says it holds none."""
+    want = _export(tmp_path / "export", ios=False)
+    header = ("time,seconds_elapsed,bearingAccuracy,speedAccuracy,verticalAccuracy,"
+              "horizontalAccuracy,speed,bearing,altitude,longitude,latitude")  # fmt: skip
+    ns = [EPOCH_NS + 10**9, EPOCH_NS + 2 * 10**9, EPOCH_NS + 3 * 10**9, EPOCH_NS + 4 * 10**9]
+    lines = [header,
+             f"{ns[0]},1.0,5,0.5,3,4.5,1.2,90,60,-1.2577,51.752",
+             f"{ns[1]},2.0,5,0.5,3,,1.2,90,60,-1.2576,51.752",  # no accuracy
+             f"{ns[2]},3.0,5,0.5,3,-1,1.2,90,60,-1.2575,51.752",  # iOS: invalid
+             f"{ns[3]},4.0,5,0.5,3,6,1.2,90,60,-1.2574,51.7521"]  # fmt: skip
+    (tmp_path / "export" / "Location.csv").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "walk.json"
+    assert main(["convert", str(tmp_path / "export"), "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert ", 2 fixes of a Sensor Logger export" in err and "2 location(s)" in err, err
+    body = json.loads(out.read_text())
+    assert body["fixes"] == [
+        {"t": ns[0] / 1e9, "lat": 51.752, "lon": -1.2577, "sigma_m": 4.5},
+        {"t": ns[3] / 1e9, "lat": 51.7521, "lon": -1.2574, "sigma_m": 6.0},
+    ]
+    np.testing.assert_array_equal(np.array(body["samples"])[:, 0], want[:, 0])
+    assert main(["convert", str(tmp_path / "export"), "-o", str(tmp_path / "walk.csv")]) == 0
+    assert "2 fixes (a CSV holds none: -o OUT.json)" in capsys.readouterr().err

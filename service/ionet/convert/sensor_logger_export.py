@@ -2,7 +2,9 @@
 
 The export holds one CSV per sensor (`Accelerometer.csv`, `Gyroscope.csv`, `Gravity.csv`,
 `TotalAcceleration.csv`, ...) with columns `time` (ns since the epoch), `seconds_elapsed`,
-`z`, `y`, `x`. They are merged as the HTTP push is (`ionet.api.ingest.sensor_logger`).
+`z`, `y`, `x`. They are merged as the HTTP push is (`ionet.api.ingest.sensor_logger`);
+`Location.csv` (`time`, `latitude`, `longitude`, `horizontalAccuracy`, ...) gives geodetic
+fixes as the push's `location` entries do (`ionet.api.ingest.location`).
 """
 
 from __future__ import annotations
@@ -10,11 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ionet.api.ingest.convention import Convention
+from ionet.api.ingest.location import LOCATION, Located, located
 from ionet.api.ingest.sensor_logger import USED, Series, merge
 from ionet.core.readers.user import cell
 
@@ -26,15 +30,16 @@ class ExportError(ValueError):
 def _texts(source: Path) -> dict[str, tuple[str, str]]:
     """sensor name (lower case) -> (file name, CSV text) for the sensors the service uses."""
     found: dict[str, tuple[str, str]] = {}
+    wanted = (*USED, LOCATION)
     if zipfile.is_zipfile(source):
         with zipfile.ZipFile(source) as zf:
             for info in zf.infolist():
                 name = Path(info.filename).stem.lower()
-                if name in USED and info.filename.lower().endswith(".csv"):
+                if name in wanted and info.filename.lower().endswith(".csv"):
                     found[name] = (info.filename, zf.read(info).decode("utf-8-sig"))
     elif source.is_dir():
         for path in source.glob("*.csv"):
-            if path.stem.lower() in USED:
+            if path.stem.lower() in wanted:
                 found[path.stem.lower()] = (path.name, path.read_text(encoding="utf-8-sig"))
     return found
 
@@ -84,10 +89,30 @@ def _series(name: str, text: str) -> Series:
     return Series(arr[order], np.array(xyz, dtype=np.float64)[order])
 
 
-def read_export(source: Path, frame: str | None) -> tuple[np.ndarray, Convention | None]:
-    """Wire rows [t (epoch s), ax..gz] of an export, and the convention found or given."""
-    series = {sensor: _series(name, text) for sensor, (name, text) in _texts(source).items()}
+def _located(text: str) -> Located:
+    """The fixes of `Location.csv`; rows that cannot be one are skipped (counted), as pushed
+    location entries are."""
+    reader = csv.reader(io.StringIO(text))
+    header = [h.strip().lower() for h in next(reader, [])]
+    rows = [dict(zip(header, cells, strict=False)) for cells in reader if cells]
+    return located((row.get("time"), row) for row in rows)
+
+
+@dataclass
+class Export:
+    """An export's wire rows [t (epoch s), ax..gz], the convention found or given, and the
+    fixes of its locations."""
+
+    rows: np.ndarray
+    convention: Convention | None
+    located: Located
+
+
+def read_export(source: Path, frame: str | None) -> Export:
+    texts = _texts(source)
+    location = texts.pop(LOCATION, None)
+    series = {sensor: _series(name, text) for sensor, (name, text) in texts.items()}
     rows, convention = merge(series, None, frame)
     if not np.isfinite(rows).all():
         raise ExportError("the export holds non-finite values")
-    return rows, convention
+    return Export(rows, convention, _located(location[1]) if location else Located())

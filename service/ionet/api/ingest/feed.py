@@ -27,6 +27,7 @@ from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close
 from ionet.api.sessions.session import Session
 from ionet.api.wire.protocol import SEQ_MOD, Imu
+from ionet.core.geodetic import GeoFix
 from ionet.core.windows import RATE_HZ
 
 REORDER_S = 2.0  # device time a push may arrive late and still be put in order
@@ -77,7 +78,9 @@ class Feed:
             return True
         return False
 
-    def put(self, message_id: object, rows: np.ndarray) -> None:
+    def put(self, message_id: object, rows: np.ndarray, fixes: list[GeoFix]) -> None:
+        """Queue a push's rows; its fixes go to the session at once (the tracker holds each
+        until the stride of its time, so the reorder buffer does not delay them)."""
         s = self.service.settings
         bound = round(s.ingest_queue_s * RATE_HZ)
         excess = self._queued + len(rows) - bound
@@ -94,6 +97,8 @@ class Feed:
             self._seen_set.add(self._seen[-1])
             if len(self._seen) > SEEN_IDS:
                 self._seen_set.discard(self._seen.popleft())
+        for fix in fixes:
+            self.session.add_fix(fix)
         if len(rows):
             self._queued += len(rows)
             self._queue.put_nowait(rows)

@@ -64,12 +64,14 @@ async def sensor_logger(request: Request) -> JSONResponse:
         service.metrics.samples_dropped.labels(reason=MALFORMED).inc(err.rows)
         raise
     feed.convention = converted.convention
-    feed.put(push.message_id, converted.rows)
+    feed.put(push.message_id, converted.rows, converted.located.fixes)
     return JSONResponse(
         {
             "status": "ok",
             "session": feed.session.id,
             "samples": len(converted.rows),
+            "fixes": len(converted.located.fixes),
+            "fixes_skipped": converted.located.skipped,
             "ignored": converted.ignored,
             "frame": converted.convention.frame if converted.convention else None,
         }

@@ -3,9 +3,9 @@
 A push is `{"messageId", "sessionId", "deviceId", "payload": [{"name", "time", "values":
 {"x", "y", "z"}}, ...]}` with `time` in ns since the epoch (an int or a string). Used
 sensors: `totalacceleration` (with gravity), else `accelerometer` (without gravity) plus
-`gravity`; `gyroscope` in rad/s. Other sensors in the payload are ignored. Rows are at the
-acceleration's times; the gyroscope (and gravity) are interpolated to them within the
-push, held at its edges.
+`gravity`; `gyroscope` in rad/s; `location` entries become geodetic fixes (`ingest.location`).
+Other sensors in the payload are ignored. Rows are at the acceleration's times; the gyroscope
+(and gravity) are interpolated to them within the push, held at its edges.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import Convention, detect
+from ionet.api.ingest.location import LOCATION, Located, located
 from ionet.api.rest.worker import Refusal
 
 USED = ("accelerometer", "totalacceleration", "gravity", "gyroscope")
@@ -109,6 +110,7 @@ class Converted:
     rows: np.ndarray  # [N, 7] wire rows, by time
     convention: Convention | None
     ignored: int  # entries of sensors the service does not use
+    located: Located  # the location entries' fixes, and those skipped
 
 
 def merge(
@@ -156,6 +158,7 @@ class Pushed:
     ignored: int  # entries of sensors the service does not use
     series: dict[str, Series]
     unusable: tuple[str, int] | None  # why its entries cannot be used, and how many
+    located: Located
 
 
 def read(body: bytes) -> Pushed:
@@ -166,9 +169,10 @@ def read(body: bytes) -> Pushed:
         series, unusable = _series(push), None
     except PushError as err:
         series, unusable = {}, (err.message, err.rows)
-    ignored = sum(e.name not in USED for e in push.payload)
+    ignored = sum(e.name not in (*USED, LOCATION) for e in push.payload)
+    fixes = located((e.time, e.values) for e in push.payload if e.name == LOCATION)
     return Pushed(push.message_id, push.session_id, push.device_id, push.is_test, ignored,
-                  series, unusable)  # fmt: skip
+                  series, unusable, fixes)  # fmt: skip
 
 
 def read_apart(body: bytes) -> Pushed | Refusal:
@@ -185,4 +189,4 @@ def convert(pushed: Pushed, convention: Convention | None, frame: str | None) ->
     if pushed.unusable is not None:
         raise PushError(*pushed.unusable)
     rows, convention = merge(pushed.series, convention, frame)
-    return Converted(rows, convention, pushed.ignored)
+    return Converted(rows, convention, pushed.ignored, pushed.located)
