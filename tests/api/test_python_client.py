@@ -67,6 +67,20 @@ def test_sync_stream_equals_sync_and_async_rest(server: Server) -> None:
     assert streamed == sync_poses == asyncio.run(go())
 
 
+def test_fixes_sent_by_the_sync_client_give_the_rest_clients_poses(server: Server) -> None:
+    rows = walk("handheld", 8.0, seed=23).tolist()
+    geo = [{"t": 1.0, "lat": 51.75, "lon": -1.25, "sigma_m": 3.0},
+           {"t": 6.0, "lat": 51.75005, "lon": -1.25, "sigma_m": 3.0}]  # fmt: skip
+    with connect_sync(server.ws, "fixed-client", attachment="handheld") as client:
+        client.send_geo_fix(**geo[0])
+        client.send_geo_fix(**geo[1])
+        streamed = stream_sync(client, rows)  # both fixes sent before their samples
+    with RestClient(server.http) as rest:
+        answer = rest.trajectory(rows, attachment="handheld", fixes=geo)
+    assert answer["fixes_used"] == 2 and answer["anchor"] == {"lat": 51.75, "lon": -1.25}
+    assert streamed == answer["poses"] and streamed[-1]["frame"] == "world"
+
+
 def test_device_poses_are_the_streamed_poses(server: Server) -> None:
     rows = walk("handheld", 4.0, seed=22).tolist()
     with connect_sync(server.ws, "polled-phone.1", attachment="handheld") as client:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Mapping, Sequence
 from types import TracebackType
 from typing import Any
 from urllib.parse import quote
@@ -24,13 +25,16 @@ DEFAULT_BACKOFF = Backoff(attempts=3)
 PAGE = 1000  # device poses per request (the server serves at most 2,000)
 
 
-def _body(samples: Rows, attachment: str, initial: Initial) -> dict[str, Any]:
+def _body(
+    samples: Rows, attachment: str, initial: Initial, fixes: Sequence[Mapping[str, Any]]
+) -> dict[str, Any]:
     x, y, psi = initial
-    return {
+    body = {
         "samples": rows_of(samples),
         "attachment": attachment,
         "initial": {"x": x, "y": y, "psi": psi},
     }
+    return body | {"fixes": [dict(f) for f in fixes]} if fixes else body
 
 
 def _since(since: float | None) -> dict[str, float]:
@@ -94,10 +98,15 @@ class RestClient:
         self._backoff = backoff
 
     def trajectory(
-        self, samples: Rows, attachment: str = "auto", initial: Initial = (0.0, 0.0, 0.0)
+        self,
+        samples: Rows,
+        attachment: str = "auto",
+        initial: Initial = (0.0, 0.0, 0.0),
+        fixes: Sequence[Mapping[str, Any]] = (),
     ) -> Trajectory:
-        """Poses, segments, model and counters for rows [t, ax, ay, az, gx, gy, gz]."""
-        body = _body(samples, attachment, initial)
+        """Poses, segments, model and counters for rows [t, ax, ay, az, gx, gy, gz]; `fixes`
+        as docs/protocol.md "Fixes" gives them ({"t", "x", "y", "sigma_m"} or lat, lon)."""
+        body = _body(samples, attachment, initial, fixes)
         result: Trajectory = _poses(_answer(self._request("POST", "/v1/trajectory", json=body)))
         return result
 
@@ -169,9 +178,13 @@ class AsyncRestClient:
         self._backoff = backoff
 
     async def trajectory(
-        self, samples: Rows, attachment: str = "auto", initial: Initial = (0.0, 0.0, 0.0)
+        self,
+        samples: Rows,
+        attachment: str = "auto",
+        initial: Initial = (0.0, 0.0, 0.0),
+        fixes: Sequence[Mapping[str, Any]] = (),
     ) -> Trajectory:
-        body = _body(samples, attachment, initial)
+        body = _body(samples, attachment, initial, fixes)
         result: Trajectory = _poses(
             _answer(await self._request("POST", "/v1/trajectory", json=body))
         )
@@ -233,7 +246,8 @@ def trajectory(
     initial: Initial = (0.0, 0.0, 0.0),
     timeout: float = 300.0,
     token: str | None = None,
+    fixes: Sequence[Mapping[str, Any]] = (),
 ) -> Trajectory:
     """One `POST /v1/trajectory` with a client of its own."""
     with RestClient(base_url, timeout, token=token) as client:
-        return client.trajectory(samples, attachment, initial)
+        return client.trajectory(samples, attachment, initial, fixes)

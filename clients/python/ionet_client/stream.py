@@ -155,6 +155,22 @@ class StreamClient:
             fix |= {"heading": heading, "sigma_heading": sigma_heading or 0.1}
         await self._send(json.dumps(fix))
 
+    async def send_geo_fix(
+        self,
+        t: float,
+        lat: float,
+        lon: float,
+        sigma_m: float,
+        heading: float | None = None,
+        sigma_heading: float | None = None,
+    ) -> None:
+        """A geodetic fix (WGS84 degrees): the session's world frame is then metres east and
+        north of its first one (a `frame_anchor` message says where)."""
+        fix: dict[str, Any] = {"type": "fix", "t": t, "lat": lat, "lon": lon, "sigma_m": sigma_m}
+        if heading is not None:
+            fix |= {"heading": heading, "sigma_heading": sigma_heading or 0.1}
+        await self._send(json.dumps(fix))
+
     async def end(self) -> None:
         """Ask for the remaining poses, an `end` summary, then a normal close."""
         self._ended = True

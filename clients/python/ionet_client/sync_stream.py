@@ -69,6 +69,17 @@ class SyncStreamClient:
     ) -> None:
         self._loop.run(self._client.send_fix(t, x, y, sigma_m, heading, sigma_heading))
 
+    def send_geo_fix(
+        self,
+        t: float,
+        lat: float,
+        lon: float,
+        sigma_m: float,
+        heading: float | None = None,
+        sigma_heading: float | None = None,
+    ) -> None:
+        self._loop.run(self._client.send_geo_fix(t, lat, lon, sigma_m, heading, sigma_heading))
+
     def end(self) -> None:
         self._loop.run(self._client.end())
 
