@@ -4,7 +4,7 @@
 
 const $ = (id) => document.getElementById(id);
 const state = { source: "phone", samples: null, link: null, watch: null, motion: null,
-                poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
+                poses: [], fixes: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
                 rate: null, ticker: null, device: "", wakeLock: null, timer: null,
                 running: false };
 
@@ -135,10 +135,10 @@ function stopMotion() {
 
 // ---------------------------------------------------------------- the stream
 function resetTrack() {
-  Object.assign(state, { poses: [], frames: [], latencies: [], sent: 0, sentT: [], startedAt: 0,
-                         rate: new RateMeter(performance.now()) });
+  Object.assign(state, { poses: [], fixes: [], frames: [], latencies: [], sent: 0, sentT: [],
+                         startedAt: 0, rate: new RateMeter(performance.now()) });
   for (const id of ["s-sent", "s-poses"]) $(id).textContent = "0";
-  $("s-rate").textContent = "–";
+  for (const id of ["s-rate", "s-sigma", "s-posframe"]) $(id).textContent = "–";
   scheduleDraw();
 }
 
@@ -207,7 +207,9 @@ function onMessage(msg) {
   } else if (msg.type === "error") {
     log(`error ${msg.code}: ${msg.message}`, "err");
   } else if (msg.type === "end") {
-    log(`end: ${msg.poses} poses, ${msg.dropped_poses} dropped`);
+    const c = msg.counters || {};  // a rejected fix (an outlier) is known only here
+    log(`end: ${msg.poses} poses, ${msg.dropped_poses} dropped` + (state.fixes.length
+      ? `; fixes ${c.fixes_used} used, ${c.fixes_rejected} rejected` : ""));
   } else if (msg.type === "dropped") {
     log(`${msg.poses} poses dropped (${msg.total} in all): this page reads too slowly`, "err");
   } else if (msg.type === "session") {
@@ -224,6 +226,7 @@ function onMessage(msg) {
 function onPose(p) {
   const now = performance.now();
   state.poses.push(p);
+  showSigmaAndFrame(p, state.poses[state.poses.length - 2]);
   // The pose's t is its stride's last sample: the first frame reaching t completed it.
   const f = state.frames;
   let lo = 0, hi = f.length - 1;
@@ -286,13 +289,13 @@ function scheduleDraw() {
     drawPending = true;
     requestAnimationFrame(() => {
       drawPending = false;
-      drawTrack($("plot"), state.poses);
+      drawTrack($("plot"), state.poses, state.fixes);
       $("dl-csv").disabled = state.poses.length < 1;
       $("dl-geojson").disabled = state.poses.length < 2;  // a LineString needs two positions
     });
   }
 }
-$("legend").innerHTML = Object.entries(COLORS)
+$("legend").innerHTML = [...Object.entries(COLORS), ["fix", FIX_COLOR]]
   .map(([k, v]) => `<span><i style="background:${v}"></i>${k}</span>`).join("");
 window.addEventListener("resize", scheduleDraw);
 showSource();

@@ -117,6 +117,14 @@ class Link {
     if (this.ready) this.ws.send(JSON.stringify({ type: "attachment", value }));
   }
 
+  // A fix message (protocol.md, Fixes) on the open stream; false where there is none (offline,
+  // or ending). Not queued: the page says so at once and the user can tap again.
+  sendFix(fix) {
+    if (!this.ready || this.ending) return false;
+    this.ws.send(JSON.stringify(fix));
+    return true;
+  }
+
   // No more rows: send what is queued, ask for the end summary, close once it came.
   end() {
     this.ending = true;

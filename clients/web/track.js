@@ -1,9 +1,12 @@
 // The pose track on a canvas: metres, square aspect, coloured by attachment, with labelled
-// axes (x along the bottom, y on the left) whose labels are never cut off or overlapping.
+// axes (x along the bottom, y on the left) whose labels are never cut off or overlapping;
+// the latest pose's 1-sigma ellipse, and the fixes placed with their sigma circles.
 "use strict";
 
 const COLORS = { handheld: "#1f77b4", pocket: "#d62728", handbag: "#2ca02c",
                  trolley: "#9467bd", body: "#8c564b" };
+const FIX_COLOR = "#ff7f0e";
+const ELLIPSE_ALPHA = 0.15;  // light: the track stays readable through it
 const GRID_STEPS = [0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
 const LABEL_H = 11, GAP = 4;  // label height (the font's size) and the space around labels
 
@@ -32,8 +35,37 @@ function gridStep(g, view) {
          GRID_STEPS[GRID_STEPS.length - 1];
 }
 
+// The plot area and view of the last drawing: what a tap on the canvas points at.
+let drawnView = null;
+
+// The metres under (px, py), CSS px from the canvas's top left corner, as last drawn; null
+// outside the axes (on a label) or before a drawing.
+function plotMetres(px, py) {
+  if (!drawnView) return null;
+  const { box, view } = drawnView;
+  if (px < box.x || px > box.x + box.w || py < box.y || py > box.y + box.h) return null;
+  return { x: view.cx + (px - box.x - box.w / 2) / view.scale,
+           y: view.cy - (py - box.y - box.h / 2) / view.scale };
+}
+
+// The metres to show: the poses, the latest one's ellipse and every fix's circle.
+function trackBounds(poses, fixes) {
+  const b = { minX: -1, maxX: 1, minY: -1, maxY: 1 };
+  const add = (x, y, rx, ry) => {
+    b.minX = Math.min(b.minX, x - rx); b.maxX = Math.max(b.maxX, x + rx);
+    b.minY = Math.min(b.minY, y - ry); b.maxY = Math.max(b.maxY, y + ry);
+  };
+  for (const p of poses) add(p.x, p.y, 0, 0);
+  const last = poses[poses.length - 1];
+  // A 1-sigma ellipse reaches sqrt(cxx) along x and sqrt(cyy) along y from its centre.
+  if (last && last.cov) add(last.x, last.y, Math.sqrt(Math.max(0, last.cov[0])),
+                            Math.sqrt(Math.max(0, last.cov[2])));
+  for (const f of fixes) add(f.x, f.y, f.sigma_m, f.sigma_m);
+  return b;
+}
+
 // Returns the axis labels drawn, each {text, x0, y0, x1, y1} in CSS px.
-function drawTrack(canvas, poses) {
+function drawTrack(canvas, poses, fixes = []) {
   const dpr = window.devicePixelRatio || 1;
   const w = canvas.clientWidth, h = canvas.clientHeight;
   if (w < 2 || h < 2) return [];  // not laid out (hidden): nothing to draw
@@ -44,11 +76,7 @@ function drawTrack(canvas, poses) {
   g.setTransform(dpr, 0, 0, dpr, 0, 0);
   g.clearRect(0, 0, w, h);
   g.font = `${LABEL_H}px system-ui`; g.textBaseline = "top";
-  const bounds = { minX: -1, maxX: 1, minY: -1, maxY: 1 };
-  for (const p of poses) {
-    bounds.minX = Math.min(bounds.minX, p.x); bounds.maxX = Math.max(bounds.maxX, p.x);
-    bounds.minY = Math.min(bounds.minY, p.y); bounds.maxY = Math.max(bounds.maxY, p.y);
-  }
+  const bounds = trackBounds(poses, fixes);
   // The y labels' column depends on the scale (their values), the scale on the column: the
   // second pass fits the column to the first pass's labels.
   let left = g.measureText("y (m)").width + 2 * GAP, box, view, step;
@@ -59,6 +87,7 @@ function drawTrack(canvas, poses) {
     left = Math.max(g.measureText("y (m)").width,
                     ...ticks(view.y0, view.y1, step).map((v) => g.measureText(tickText(v, step)).width)) + 2 * GAP;
   }
+  drawnView = { box, view };
   const X = (x) => box.x + box.w / 2 + (x - view.cx) * view.scale;
   const Y = (y) => box.y + box.h / 2 - (y - view.cy) * view.scale;
 
@@ -96,18 +125,40 @@ function drawTrack(canvas, poses) {
   g.fillStyle = "#5f6b78";
   for (const b of labels) g.fillText(b.text, b.x0, b.y0);
 
+  const last = poses[poses.length - 1];
+  if (last && last.cov) {  // under the track, which stays visible through it
+    const e = covEllipse(last.cov);
+    g.globalAlpha = ELLIPSE_ALPHA; g.fillStyle = COLORS[last.attachment] || "#444";
+    g.beginPath();  // y points down on the canvas: the angle turns the other way
+    g.ellipse(X(last.x), Y(last.y), e.major * view.scale, e.minor * view.scale, -e.angle, 0,
+              2 * Math.PI);
+    g.fill(); g.globalAlpha = 1;
+  }
+  g.strokeStyle = FIX_COLOR; g.lineWidth = 1; g.setLineDash([4, 3]);
+  for (const f of fixes) {
+    g.beginPath(); g.arc(X(f.x), Y(f.y), f.sigma_m * view.scale, 0, 2 * Math.PI); g.stroke();
+  }
+  g.setLineDash([]);
+
   g.lineWidth = 2;
   for (let i = 1; i < poses.length; i++) {
-    g.strokeStyle = COLORS[poses[i].attachment] || "#444";
+    const jump = poses[i].frame !== poses[i - 1].frame;  // the first fix: a jump, not a walk
+    g.strokeStyle = jump ? FIX_COLOR : COLORS[poses[i].attachment] || "#444";
+    g.lineWidth = jump ? 1 : 2; g.setLineDash(jump ? [4, 3] : []);
     g.beginPath(); g.moveTo(X(poses[i - 1].x), Y(poses[i - 1].y));
     g.lineTo(X(poses[i].x), Y(poses[i].y)); g.stroke();
   }
+  g.setLineDash([]);
   g.fillStyle = "#1d232a";
   g.beginPath(); g.arc(X(0), Y(0), 4, 0, 2 * Math.PI); g.fill();
-  if (poses.length) {  // the current pose: an arrow along the heading
-    const p = poses[poses.length - 1];
-    g.save(); g.translate(X(p.x), Y(p.y)); g.rotate(-p.psi);
-    g.fillStyle = COLORS[p.attachment] || "#444";
+  g.strokeStyle = FIX_COLOR; g.lineWidth = 2;
+  for (const f of fixes) {  // a cross at each fix
+    g.beginPath(); g.moveTo(X(f.x) - 6, Y(f.y) - 6); g.lineTo(X(f.x) + 6, Y(f.y) + 6);
+    g.moveTo(X(f.x) - 6, Y(f.y) + 6); g.lineTo(X(f.x) + 6, Y(f.y) - 6); g.stroke();
+  }
+  if (last) {  // the current pose: an arrow along the heading
+    g.save(); g.translate(X(last.x), Y(last.y)); g.rotate(-last.psi);
+    g.fillStyle = COLORS[last.attachment] || "#444";
     g.beginPath(); g.moveTo(12, 0); g.lineTo(-6, 6); g.lineTo(-6, -6); g.closePath(); g.fill();
     g.restore();
   }

@@ -29,12 +29,12 @@ import pytest
 from browser import DevTools, chromium, needs_chromium
 from ionet_stack import ROOT, ionet_server
 from phone_feed import FEED, open_page, recording, sensor_logger_pushes, start_and_feed, w3c_events
+from plot_reading import TITLES, ticks_by_axis
 
 from ionet.pose_csv import COLUMNS, write_poses
 
 pytestmark = needs_chromium
 FIGURES = ROOT / "docs" / "figures"
-TITLES = ("x (m)", "y (m)")
 VISIBLE_GUIDE = (
     "[...document.querySelectorAll('[data-guide]')].filter((e) => !e.hidden)"
     ".map((e) => [e.innerText, e.getBoundingClientRect().bottom])"
@@ -111,16 +111,11 @@ def assert_axes(plot: dict[str, Any]) -> None:
         for b in labels[i + 1 :]:
             apart_x = a["x1"] <= b["x0"] or b["x1"] <= a["x0"]
             assert apart_x or a["y1"] <= b["y0"] or b["y1"] <= a["y0"], (a, b)
-    ticks = [b for b in labels if b["text"] not in TITLES]
-    bottom = max(b["y0"] for b in ticks)
     slopes = []
-    for along_x in (True, False):
-        row = [b for b in ticks if (b["y0"] == bottom) == along_x]
-        assert len(row) >= 3, (along_x, labels)
-        value = np.array([float(b["text"]) for b in row])
-        centre = np.array([(b["x0"] + b["x1"] if along_x else b["y0"] + b["y1"]) / 2 for b in row])
+    for value, centre in ticks_by_axis(labels):
+        assert len(value) >= 3, labels
         slope, offset = np.polyfit(value, centre, 1)
-        assert np.abs(slope * value + offset - centre).max() < 0.5, row
+        assert np.abs(slope * value + offset - centre).max() < 0.5, (value, centre)
         slopes.append(slope)
     assert slopes[0] > 0 > slopes[1] and math.isclose(slopes[0], -slopes[1], rel_tol=1e-6)
 

@@ -26,9 +26,11 @@ ASSETS = {
     "watch.js",
     "replay.js",
     "rate.js",
+    "uncertainty.js",
     "track.js",
     "download.js",
     "app.js",
+    "fixes.js",
 }
 
 router = APIRouter(include_in_schema=False)
