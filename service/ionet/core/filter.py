@@ -11,8 +11,8 @@ origin, its heading 0, both known exactly). A fix puts them in the app's world f
 first one sets the position; the heading, unknown until then, comes from the dead reckoning
 fitted onto every fix so far (core.world_fit: a rotation known once its sigma is under
 0.2 rad) or from a fix's own heading. Until then each pose's covariance holds the fit's
-uncertainty (with one fix, stretching across the direction walked by the distance). From then on a fix
-whose innovation lies beyond the gate is rejected and counted, never applied.
+uncertainty (with one fix, stretching across the direction walked by the distance). From
+then on a fix whose innovation lies beyond the gate is rejected and counted, never applied.
 
 Written with plain floats: a stride is a few dozen multiplications, where numpy's per-call
 cost would be the whole cost (the stream path runs it for every device ten times a second).
