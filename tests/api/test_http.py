@@ -106,7 +106,7 @@ def test_openapi_documents_trajectory_bodies(server: Server) -> None:
     assert set(content) == {"application/json", "text/csv"}
     schema = content["application/json"]["schema"]
     assert "$defs" not in json.dumps(schema)
-    assert set(schema["properties"]) == {"samples", "attachment", "initial", "fixes"}
+    assert set(schema["properties"]) == {"samples", "attachment", "initial", "fixes", "smooth"}
     assert {"200", "400", "413", "415", "422", "503"} <= set(op["responses"])
     assert "bad_fix" in op["responses"]["422"]["description"]
 

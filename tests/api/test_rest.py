@@ -255,3 +255,20 @@ def test_fixes_put_every_pose_in_the_world_frame_and_an_outlier_is_rejected(serv
         json={"samples": samples.tolist(), "fixes": [{"t": 1.0, "x": 0, "y": 0, "sigma_m": 0}]},
     )
     assert bad.status_code == 422 and bad.json()["code"] == "bad_fix"
+
+
+def test_smooth_answers_every_pose_in_the_world_frame(server: Server) -> None:
+    samples = walk("handheld", 40.0, seed=8)
+    plain = server.post("/v1/trajectory", json={"samples": samples.tolist()}).json()["poses"]
+    fixes = [{"t": plain[k]["t"], "x": 50.0 - plain[k]["y"], "y": 20.0 + plain[k]["x"],
+              "sigma_m": 1.0} for k in (20, 150, 390)]  # the track turned 90 degrees  # fmt: skip
+    body = {"samples": samples.tolist(), "fixes": fixes}
+    forward = server.post("/v1/trajectory", json=body).json()
+    smooth = server.post("/v1/trajectory", json=body | {"smooth": True}).json()
+    assert {p["frame"] for p in smooth["poses"]} == {"world"} and smooth["fixes_used"] == 3
+    assert forward["poses"][0]["frame"] == "local"
+    # The fixes are the track itself, turned and moved: so is the smoothed track, at them.
+    for k, fix in zip((20, 150, 390), fixes, strict=True):
+        p = smooth["poses"][k]
+        assert abs(p["x"] - fix["x"]) < 0.5 and abs(p["y"] - fix["y"]) < 0.5
+    assert TrajectoryResponse.model_validate(smooth, strict=True).model_dump() == smooth

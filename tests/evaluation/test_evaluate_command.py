@@ -102,8 +102,9 @@ def test_fixes_are_scored_for_the_filter_pdr_and_reset(
     assert rc == 0 and "fixes every 60 s, sigma 3 m" in printed
     table = printed.split("fixes every 60 s")[1].splitlines()
     row = next(line for line in table if line.startswith("advio/advio-02 "))
-    fixes, rejected, filt, pdr, reset = (float(v) for v in row.split()[1:6])
+    fixes, rejected, filt, smoothed, pdr, reset = (float(v) for v in row.split()[1:7])
     assert fixes >= 3 and rejected == 0
     # Every way of using the fixes stays within tens of metres on a walk whose plain track
-    # ends tens of metres off (docs/uncertainty.md has the numbers).
-    assert 0 < filt < 20 and 0 < pdr < 20 and 0 < reset < 20
+    # ends tens of metres off (docs/uncertainty.md has the numbers); smoothing uses later
+    # fixes too.
+    assert 0 < filt < 20 and 0 < pdr < 20 and 0 < reset < 20 and 0 < smoothed <= filt

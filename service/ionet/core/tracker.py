@@ -33,7 +33,9 @@ from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
+from ionet.core.smoother import Stride, smooth
 from ionet.core.windows import RATE_HZ, STRIDE, WINDOW, windows_at
+from ionet.core.world_fit import UNKNOWN_VAR, WorldFit
 
 # Grid samples of history held before it is moved back to its last window - 1: a few seconds,
 # so that the move is rare and a frame only writes its own rows.
@@ -105,8 +107,11 @@ class Tracker:
         registry: ModelRegistry,
         attachment: str = "auto",
         initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        record: bool = False,
     ) -> None:
         self.registry = registry
+        # With `record`, every stride of the filter, for the smoother (core.smoother).
+        self.strides: list[Stride] | None = [] if record else None
         served = registry.served()
         for model in served:
             if model.offset != 0:
@@ -355,10 +360,16 @@ class Tracker:
                 f.x, f.y, f.psi = trail[-n - 1]
                 trail[-n:] = [trail[-n - 1]] * n
             f.step(length, turn, dt, noise[job.attachment], job.moving)
+            prior, prior_P, placed = (f.x, f.y, f.psi, f.b), tuple(f.P), False
             if self._fixes and self._fixes[0].t <= job.t:
                 while self._fixes and self._fixes[0].t <= job.t:
+                    placed |= f.frame == "local" or not f.aligned  # set, not updated
                     f.fix(self._fixes.pop(0))
                 trail.clear()
+            if self.strides is not None:
+                post = (f.x, f.y, f.psi, f.b)
+                self.strides.append(Stride(length, dt, prior, prior_P, post, tuple(f.P),
+                                           n > 0 or placed))  # fmt: skip
             if keep:
                 trail.append((f.x, f.y, f.psi))
                 del trail[:-keep]
@@ -467,12 +478,54 @@ def track(
     attachment: str = "auto",
     initial: tuple[float, float, float] = (0.0, 0.0, 0.0),
     fixes: Iterable[Fix | GeoFix] = (),
+    smoothed: bool = False,
 ) -> TrackResult:
-    """A whole recording through one `Tracker`, one call per model."""
+    """A whole recording through one `Tracker`, one call per model. `smoothed` (with fixes):
+    every fix used in both directions (`_smoothed`)."""
     tracker = Tracker(registry, attachment, initial)
     for fix in fixes:
         tracker.add_fix(fix)
     jobs = tracker.push(t, x)
-    poses = tracker.complete(jobs, run_jobs(registry, jobs))
+    out = run_jobs(registry, jobs)
+    if smoothed and tracker._fixes:
+        poses, counters = _smoothed(registry, tracker, jobs, out, attachment, initial)
+    else:
+        poses, counters = tracker.complete(jobs, out), tracker.counters
     windows = Counter(j.model for j in jobs)
-    return TrackResult(poses, segments_of(poses), tracker.counters, windows, tracker.anchor)
+    return TrackResult(poses, segments_of(poses), counters, windows, tracker.anchor)
+
+
+def _smoothed(
+    registry: ModelRegistry,
+    tracker: Tracker,
+    jobs: list[WindowJob],
+    out: np.ndarray,
+    attachment: str,
+    initial: tuple[float, float, float],
+) -> tuple[list[Pose], dict[str, int]]:
+    """A batch knows every fix at once: the dead reckoning is fitted onto all of them
+    (core.world_fit) to place the whole track in the world frame with its heading, then
+    filtered forward with the fixes as gated updates, then smoothed back (core.smoother).
+    The jobs' windows are inferred once; only the integration runs three times."""
+    fixes = list(tracker._fixes)
+    plain = Tracker(registry, attachment, initial).complete(jobs, out)
+    times = [p.t for p in plain]
+    fit = WorldFit()
+    for f in fixes:
+        i = min(bisect.bisect_left(times, f.t), len(plain) - 1)  # where the filter applies it
+        fit.add(plain[i].x, plain[i].y, f.x, f.y, f.sigma_m)
+    if fit.var >= UNKNOWN_VAR:  # one fix, or all in one spot: no heading to place it by
+        return tracker.complete(jobs, out), tracker.counters
+    forward = Tracker(registry, attachment, initial, record=True)
+    pf = forward.filter
+    pf.x, pf.y, pos_var = fit.place(pf.x, pf.y)
+    pf.psi += fit.angle
+    pf.P[0] = pf.P[5] = pos_var
+    pf.P[10] = fit.var
+    pf.frame = "world"
+    for f in fixes:
+        forward.add_fix(f)
+    poses = forward.complete(jobs, out)
+    assert forward.strides is not None
+    counters = {**tracker.counters, "fixes_used": pf.used, "fixes_rejected": pf.rejected}
+    return smooth(poses, forward.strides), counters

@@ -155,6 +155,7 @@ class FixScores:
     counts; its coverage with fixes and without."""
 
     filter: float
+    smoothed: float
     pdr_filter: float
     reset: float
     fixes_used: int
@@ -166,14 +167,16 @@ class FixScores:
 def score_fixes(
     plain: list[Pose],
     fixed: list[Pose],
+    smoothed: list[Pose],
     pdr: Trajectory,
     fixes: list[Fix],
     noise: StrideNoise,
     gt: GroundTruth,
     counters: dict[str, int],
 ) -> FixScores:
-    """`plain` and `fixed`: the tracker's poses of one recording without and with `fixes`;
-    `pdr`: PDR's track of it; `counters`: the fixed run's."""
+    """`plain`, `fixed` and `smoothed`: the tracker's poses of one recording without `fixes`,
+    with them, and with them smoothed (REST's `smooth`); `pdr`: PDR's track of it;
+    `counters`: the fixed run's."""
     since = fixes[0].t if fixes else math.inf
     t = np.array([p.t for p in fixed])
     xy = np.array([(p.x, p.y) for p in fixed]).reshape(-1, 2)
@@ -184,8 +187,11 @@ def score_fixes(
     )
     reset = reset_at_fixes(track, fixes)
     pdr_f, _ = filter_track(pdr, fixes, noise)
+    st = np.array([p.t for p in smoothed])
+    sxy = np.array([(p.x, p.y) for p in smoothed]).reshape(-1, 2)
     return FixScores(
         filter=absolute_ate(t, xy, gt, since),
+        smoothed=absolute_ate(st, sxy, gt, since),
         pdr_filter=absolute_ate(pdr_f.t, pdr_f.xy, gt, since),
         reset=absolute_ate(reset.t, reset.xy, gt, since),
         fixes_used=counters["fixes_used"],

@@ -23,7 +23,8 @@ from ionet.core.with_fixes import (
 )
 from ionet.evaluation.report import format_table
 
-HEADER = ("sequence", "fixes", "rejected", "filter", "pdr+filter", "reset", "filter/reset",
+HEADER = ("sequence", "fixes", "rejected", "filter", "smoothed", "pdr+filter", "reset",
+          "filter/reset", "smoothed/reset",
           "1s fixed", "2s fixed", "1s plain", "2s plain")  # fmt: skip
 
 
@@ -37,16 +38,21 @@ def score_recording(
     plain = track(registry, rec.t, rec.imu, mode)
     fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan) if plain.poses else []
     fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
+    smoothed = track(registry, rec.t, rec.imu, mode, fixes=fixes, smoothed=True)
     # PDR's steps take the noise of the attachment IONet's filter used most.
     used = Counter(p.attachment for p in fixed.poses).most_common(1)
     noise = registry.stride_noise[used[0][0] if used else "handheld"]
-    return score_fixes(plain.poses, fixed.poses, pdr(rec), fixes, noise, rec.gt, fixed.counters)
+    return score_fixes(
+        plain.poses, fixed.poses, smoothed.poses, pdr(rec), fixes, noise, rec.gt, fixed.counters
+    )
 
 
 def _row(name: str, s: FixScores) -> list[str | float | int]:
-    return [name, s.fixes_used + s.fixes_rejected, s.fixes_rejected, s.filter, s.pdr_filter,
-            s.reset, s.filter / s.reset if s.reset else float("nan"), s.with_fixes.one,
-            s.with_fixes.two, s.without.one, s.without.two]  # fmt: skip
+    nan = float("nan")
+    return [name, s.fixes_used + s.fixes_rejected, s.fixes_rejected, s.filter, s.smoothed,
+            s.pdr_filter, s.reset, s.filter / s.reset if s.reset else nan,
+            s.smoothed / s.reset if s.reset else nan, s.with_fixes.one, s.with_fixes.two,
+            s.without.one, s.without.two]  # fmt: skip
 
 
 def fixes_report(

@@ -28,6 +28,12 @@ class TrajectoryRequest(BaseModel):
         "geodetic (lat, lon: the world frame is east, north of the first): with any, every pose "
         "is in that frame (docs/protocol.md, Fixes)",
     )
+    smooth: bool = Field(
+        False,
+        description="use every fix in both directions: the whole track fitted onto the fixes, "
+        "filtered forward, then smoothed back (RTS); every pose in the world frame where two "
+        "or more fixes give its heading (docs/uncertainty.md)",
+    )
 
 
 class PoseOut(BaseModel):

@@ -31,6 +31,7 @@ class TrajectoryJob:
     attachment: str
     initial: tuple[float, float, float]
     fixes: tuple[Fix | GeoFix, ...] = ()
+    smooth: bool = False
     # A CSV body's row of each sample, as a spreadsheet numbers them; None: JSON `samples`.
     rows: np.ndarray | None = None
 
@@ -93,7 +94,9 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Traject
             rows = np.array(req.samples, dtype=np.float64).reshape(-1, 7)
             rec = samples_to_recording(rows, keep_nonfinite=True)
             fixes = tuple(f.as_fix() for f in req.fixes)
-            return TrajectoryJob(rec.t, rec.imu, req.attachment, req.initial.as_tuple(), fixes)
+            return TrajectoryJob(
+                rec.t, rec.imu, req.attachment, req.initial.as_tuple(), fixes, req.smooth
+            )
         if media == "text/csv":
             try:
                 text = body.decode()
@@ -119,7 +122,7 @@ def _parse_job(body: bytes, content_type: str, query: dict[str, str]) -> Traject
 def run(registry: ModelRegistry, job: TrajectoryJob) -> TrackResult:
     """Poses for a whole recording (blocking: inference runs here)."""
     try:
-        return track(registry, job.t, job.x, job.attachment, job.initial, job.fixes)
+        return track(registry, job.t, job.x, job.attachment, job.initial, job.fixes, job.smooth)
     except MixedFixes as err:
         raise ApiError(Code.BAD_FIX, f"fixes: {err}") from None
     except ValueError as err:  # the other ValueError of a validated job: an unknown attachment

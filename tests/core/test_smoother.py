@@ -1,0 +1,42 @@
+"""REST's smoothing: the track fitted onto every fix, filtered forward, smoothed back."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ionet.core.registry import ModelRegistry
+from ionet.core.synthetic import synthesize
+from ionet.core.tracker import track
+from ionet.core.with_fixes import FixPlan, absolute_ate, draw_fixes
+
+
+def test_smoothing_puts_every_pose_in_the_world_frame_and_uses_later_fixes() -> None:
+    registry = ModelRegistry.load()
+    walk = synthesize("handheld", duration_s=180.0, seed=7)
+    assert walk.gt is not None
+    plain = track(registry, walk.t, walk.imu).poses
+    # The app's world frame: the truth's, turned and moved away from the local one.
+    fixes = draw_fixes(walk.gt, plain[0].t, plain[-1].t, FixPlan(every_s=40.0, sigma_m=2.0))
+    forward = track(registry, walk.t, walk.imu, fixes=fixes)
+    smoothed = track(registry, walk.t, walk.imu, fixes=fixes, smoothed=True)
+    assert {p.frame for p in smoothed.poses} == {"world"}
+    assert smoothed.counters["fixes_used"] + smoothed.counters["fixes_rejected"] == len(fixes)
+
+    def ate(poses: list) -> float:
+        t = np.array([p.t for p in poses])
+        xy = np.array([(p.x, p.y) for p in poses])
+        return absolute_ate(t, xy, walk.gt, fixes[0].t)
+
+    assert ate(smoothed.poses) < ate(forward.poses)
+    # Smoothing also narrows the uncertainty between fixes.
+    mid = len(plain) // 2
+    assert smoothed.poses[mid].cov[0] < forward.poses[mid].cov[0]
+
+
+def test_one_fix_gives_no_heading_to_smooth_with() -> None:
+    registry = ModelRegistry.load()
+    walk = synthesize("pocket", duration_s=30.0, seed=2)
+    assert walk.gt is not None
+    fixes = draw_fixes(walk.gt, 1.0, 2.0, FixPlan(every_s=60.0))
+    forward = track(registry, walk.t, walk.imu, fixes=fixes).poses
+    assert track(registry, walk.t, walk.imu, fixes=fixes, smoothed=True).poses == forward
