@@ -184,13 +184,16 @@ def test_ionet_token_command(secured: Server) -> None:
             return dict(json.loads(await ws.recv()))
 
     assert asyncio.run(ready())["type"] == "ready"
-    assert run("--device", "x", secret=None).returncode == 2
+    # Mistakes are one line in the style of every command: "ionet token: error: ...", exit 1.
+    bad = run("--device", "x", secret=None)
+    assert bad.returncode == 1 and bad.stderr.startswith("ionet token: error: set IONET_AUTH")
     bad = run("--device", "x", "--scope", "stream,admin")
-    assert bad.returncode == 2 and "admin" in bad.stderr
+    assert bad.returncode == 1 and "admin" in bad.stderr
     bad = run("--device", "a/b")
-    assert bad.returncode == 2 and "--device" in bad.stderr
+    assert bad.returncode == 1 and "--device" in bad.stderr
     bad = run("--device", "x", secret="too-short")
-    assert bad.returncode == 2 and "IONET_AUTH_SECRET" in bad.stderr
+    assert bad.returncode == 1 and "IONET_AUTH_SECRET" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
 
 
 def no_sessions_open(server: Server) -> None:

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
 from pydantic import ValidationError
 
 from ionet.api.auth import Scope, issue
 from ionet.api.settings import Settings
 from ionet.api.wire.protocol import DEVICE_ID
+from ionet.cli_errors import CommandError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,21 +37,16 @@ def run(args: argparse.Namespace) -> int:
         e = err.errors()[0]
         name = f"IONET_{str(e['loc'][0]).upper()}" if e["loc"] else "a setting"
         hint = " (32+ characters)" if name == "IONET_AUTH_SECRET" else ""
-        print(f"ionet token: {name} is invalid{hint}: {e['msg']}", file=sys.stderr)
-        return 2
+        raise CommandError(f"{name} is invalid{hint}: {e['msg']}") from None
     if secret is None:
-        print("ionet token: set IONET_AUTH_SECRET (32+ characters) first", file=sys.stderr)
-        return 2
+        raise CommandError("set IONET_AUTH_SECRET (32+ characters) first")
     if not DEVICE_ID.fullmatch(args.device):
-        print("ionet token: --device must be 1-64 characters of [A-Za-z0-9_.-]", file=sys.stderr)
-        return 2
+        raise CommandError("--device must be 1-64 characters of [A-Za-z0-9_.-]")
     names = [s.strip() for s in args.scope.split(",") if s.strip()]
     unknown = sorted(set(names) - set(Scope))
     if unknown or not names:
-        print(f"ionet token: --scope takes {','.join(Scope)}; got {args.scope!r}", file=sys.stderr)
-        return 2
+        raise CommandError(f"--scope takes {','.join(Scope)}; got {args.scope!r}")
     if args.ttl <= 0:
-        print("ionet token: --ttl must be positive", file=sys.stderr)
-        return 2
+        raise CommandError("--ttl must be positive")
     print(issue(secret.get_secret_value(), args.device, args.ttl, names))
     return 0
