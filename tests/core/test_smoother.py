@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
+from ionet.core.ionet_method import trajectory_of
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
 from ionet.core.tracker import track
@@ -23,9 +22,7 @@ def test_smoothing_puts_every_pose_in_the_world_frame_and_uses_later_fixes() -> 
     assert smoothed.counters["fixes_used"] + smoothed.counters["fixes_rejected"] == len(fixes)
 
     def ate(poses: list) -> float:
-        t = np.array([p.t for p in poses])
-        xy = np.array([(p.x, p.y) for p in poses])
-        return absolute_ate(t, xy, walk.gt, fixes[0].t)
+        return absolute_ate(trajectory_of(poses), walk.gt, fixes[0].t)
 
     assert ate(smoothed.poses) < ate(forward.poses)
     # Smoothing also narrows the uncertainty between fixes.

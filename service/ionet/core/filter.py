@@ -55,16 +55,6 @@ class Fix:
     sigma_heading: float | None = None
 
 
-def _rot(cov: list[float], c: float, s: float) -> list[float]:
-    """The 2x2 block [cxx, cxy, cyy] turned by the rotation (c, s)."""
-    xx, xy, yy = cov
-    return [
-        c * c * xx - 2 * c * s * xy + s * s * yy,
-        c * s * (xx - yy) + (c * c - s * s) * xy,
-        s * s * xx + 2 * c * s * xy + c * c * yy,
-    ]
-
-
 @dataclass
 class PoseFilter:
     """Mean (x, y, psi, b) and its 4x4 covariance P (row-major), the frame and fix counts."""

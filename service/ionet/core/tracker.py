@@ -360,7 +360,9 @@ class Tracker:
                 f.x, f.y, f.psi = trail[-n - 1]
                 trail[-n:] = [trail[-n - 1]] * n
             f.step(length, turn, dt, noise[job.attachment], job.moving)
-            prior, prior_P, placed = (f.x, f.y, f.psi, f.b), tuple(f.P), False
+            if self.strides is not None:  # only the smoother needs the prediction
+                prior, prior_P = (f.x, f.y, f.psi, f.b), tuple(f.P)
+            placed = False
             if self._fixes and self._fixes[0].t <= job.t:
                 while self._fixes and self._fixes[0].t <= job.t:
                     placed |= f.frame == "local" or not f.aligned  # set, not updated

@@ -23,6 +23,7 @@ import numpy as np
 
 from ionet.core.filter import Fix, PoseFilter, StrideNoise
 from ionet.core.integrate import Trajectory
+from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare
 from ionet.core.recording import GroundTruth
@@ -53,11 +54,11 @@ def draw_fixes(gt: GroundTruth, t0: float, t1: float, plan: FixPlan) -> list[Fix
     ]
 
 
-def absolute_ate(t: np.ndarray, xy: np.ndarray, gt: GroundTruth, since: float) -> float:
+def absolute_ate(track: Trajectory, gt: GroundTruth, since: float) -> float:
     """RMS position error [m] against the truth, no alignment, for poses from `since`."""
-    keep = t >= since
-    truth, ok = positions_at(gt, t[keep])
-    err = xy[keep][ok] - truth[ok]
+    keep = track.t >= since
+    truth, ok = positions_at(gt, track.t[keep])
+    err = track.xy[keep][ok] - truth[ok]
     return float(np.sqrt(np.mean(np.sum(err * err, axis=1)))) if len(err) else math.nan
 
 
@@ -178,22 +179,13 @@ def score_fixes(
     with them, and with them smoothed (REST's `smooth`); `pdr`: PDR's track of it;
     `counters`: the fixed run's."""
     since = fixes[0].t if fixes else math.inf
-    t = np.array([p.t for p in fixed])
-    xy = np.array([(p.x, p.y) for p in fixed]).reshape(-1, 2)
-    track = Trajectory(
-        t=np.array([p.t for p in plain]),
-        xy=np.array([(p.x, p.y) for p in plain]).reshape(-1, 2),
-        psi=np.array([p.psi for p in plain]),
-    )
-    reset = reset_at_fixes(track, fixes)
+    reset = reset_at_fixes(trajectory_of(plain), fixes)
     pdr_f, _ = filter_track(pdr, fixes, noise)
-    st = np.array([p.t for p in smoothed])
-    sxy = np.array([(p.x, p.y) for p in smoothed]).reshape(-1, 2)
     return FixScores(
-        filter=absolute_ate(t, xy, gt, since),
-        smoothed=absolute_ate(st, sxy, gt, since),
-        pdr_filter=absolute_ate(pdr_f.t, pdr_f.xy, gt, since),
-        reset=absolute_ate(reset.t, reset.xy, gt, since),
+        filter=absolute_ate(trajectory_of(fixed), gt, since),
+        smoothed=absolute_ate(trajectory_of(smoothed), gt, since),
+        pdr_filter=absolute_ate(pdr_f, gt, since),
+        reset=absolute_ate(reset, gt, since),
         fixes_used=counters["fixes_used"],
         fixes_rejected=counters["fixes_rejected"],
         with_fixes=coverage(fixed, gt, True),
