@@ -150,10 +150,7 @@ class StreamClient:
         origin, 1-sigma `sigma_m`; optionally a heading (rad CCW from east). From the first
         one on, poses are in that world frame (docs/protocol.md, "Fixes"). Send it before the
         samples of its time for the poses REST would give."""
-        fix: dict[str, Any] = {"type": "fix", "t": t, "x": x, "y": y, "sigma_m": sigma_m}
-        if heading is not None:
-            fix |= {"heading": heading, "sigma_heading": sigma_heading or 0.1}
-        await self._send(json.dumps(fix))
+        await self._send_fix({"t": t, "x": x, "y": y}, sigma_m, heading, sigma_heading)
 
     async def send_geo_fix(
         self,
@@ -166,7 +163,16 @@ class StreamClient:
     ) -> None:
         """A geodetic fix (WGS84 degrees): the session's world frame is then metres east and
         north of its first one (a `frame_anchor` message says where)."""
-        fix: dict[str, Any] = {"type": "fix", "t": t, "lat": lat, "lon": lon, "sigma_m": sigma_m}
+        await self._send_fix({"t": t, "lat": lat, "lon": lon}, sigma_m, heading, sigma_heading)
+
+    async def _send_fix(
+        self,
+        where: dict[str, float],
+        sigma_m: float,
+        heading: float | None,
+        sigma_heading: float | None,
+    ) -> None:
+        fix: dict[str, Any] = {"type": "fix", **where, "sigma_m": sigma_m}
         if heading is not None:
             fix |= {"heading": heading, "sigma_heading": sigma_heading or 0.1}
         await self._send(json.dumps(fix))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import Coroutine, Iterator
+from collections.abc import AsyncIterator, Coroutine, Iterator
 from types import TracebackType
 from typing import Any, TypeVar
 
@@ -26,6 +26,18 @@ class LoopThread:
 
     def run(self, coro: Coroutine[Any, Any, T]) -> T:
         return asyncio.run_coroutine_threadsafe(coro, self.loop).result()
+
+    def iterate(self, items: AsyncIterator[T]) -> Iterator[T]:
+        """`items` for a blocking caller: each next item awaited on the loop."""
+
+        async def step() -> T:
+            return await anext(items)
+
+        while True:
+            try:
+                yield self.run(step())
+            except StopAsyncIteration:
+                return
 
     def stop(self) -> None:
         self.loop.call_soon_threadsafe(self.loop.stop)
@@ -87,16 +99,7 @@ class SyncStreamClient:
         return self._loop.run(self._client.recv())
 
     def __iter__(self) -> Iterator[ServerMessage]:
-        messages = aiter(self._client)
-
-        async def step() -> ServerMessage:
-            return await anext(messages)
-
-        while True:
-            try:
-                yield self._loop.run(step())
-            except StopAsyncIteration:
-                return
+        return self._loop.iterate(aiter(self._client))
 
     def close(self) -> None:
         """Close the stream and its loop thread; closing again does nothing."""

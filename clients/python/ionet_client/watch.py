@@ -134,16 +134,8 @@ class SyncWatcher:
         return self._watcher.dropped
 
     def __iter__(self) -> Iterator[PoseMessage]:
-        poses = self._poses = aiter(self._watcher)
-
-        async def step() -> PoseMessage:
-            return await anext(poses)
-
-        while True:
-            try:
-                yield self._loop.run(step())
-            except StopAsyncIteration:
-                return
+        self._poses = aiter(self._watcher)
+        return self._loop.iterate(self._poses)
 
     def close(self) -> None:
         """Close the watch and its loop thread; closing again does nothing."""
