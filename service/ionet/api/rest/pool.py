@@ -60,6 +60,10 @@ class RestPool:
         except Exception as err:
             log.exception("starting REST workers failed")
             self.failure = f"starting REST workers failed: {err}"
+            # A broken pool shut down and joined now: left to the exit, its queues' semaphores
+            # outlived the process (the resource tracker warned on stderr, outside the logs).
+            self._executor = None
+            executor.shutdown(wait=True, cancel_futures=True)
             return
         self.ready = True
         log.info("REST workers ready: pid %s", ", ".join(map(str, sorted(pids))))
