@@ -14,6 +14,8 @@ pytest.importorskip("torch")
 from ionet.training.crossval_report import (
     addons_markdown,
     choose_addons,
+    fixes_markdown,
+    fixes_summary,
     markdown,
     resolve,
     summarise,
@@ -104,9 +106,33 @@ def test_summary_ratios_and_intervals() -> None:
     assert "worst segment, ATE / plain" in table and "| all | 3.0 | 0.02 |" in table
 
 
+def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> None:
+    def row(source: str, ate: float, n: int, one: float) -> dict:
+        return {
+            "source": source,
+            "filter": ate, "smoothed": ate / 2, "pdr_filter": 2 * ate, "reset": 4 * ate,
+            "fixes_used": 3, "fixes_rejected": 1,
+            "with_fixes": {"n": n, "one": one, "two": 0.9},
+            "without": {"n": 0, "one": float("nan"), "two": float("nan")},
+        }  # fmt: skip
+
+    s = fixes_summary(
+        [row("advio", 1.0, 100, 0.2), row("advio", 3.0, 300, 0.6), row("ridi", 1, 0, 0)]
+    )
+    a = s["advio"]
+    assert a["ate"]["filter"] == 2.0 and a["filter_vs_reset"] == 0.25
+    assert a["smoothed_vs_reset"] == 0.125 and a["filter_vs_pdr_filter"] == 0.5
+    assert a["with_fixes"] == {"n": 400, "one": pytest.approx(0.5), "two": pytest.approx(0.9)}
+    assert a["without"]["one"] is None and s["all"]["n"] == 3 and s["all"]["fixes_rejected"] == 3
+    table = fixes_markdown(s, 60, 3)
+    assert "| advio | 2 | 2.00 | 1.00 | 4.00 | 8.00 | **0.25** | **0.12** | 0.50 | 8 (2) |" in table
+    assert "| 50% / 90% | - |" in table and "| ridi | 1 |" in table
+
+
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:
+    from ionet.core.with_fixes import FixPlan
     from ionet.training.config import TrainConfig
-    from ionet.training.crossval import run_fold
+    from ionet.training.crossval import run_fold, score_fixes_fold
 
     cfg = TrainConfig(attachment="joint", network="stride", epochs=1, train_stride=400, threads=1)
     got = run_fold(cfg, data_root, tmp_path, 2, retrain=False)
@@ -122,3 +148,13 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     trained = json.loads((tmp_path / "fold2" / "summary.json").read_text())["train_tracks"]
     assert not {t.split("[")[0] for t in trained} & fold2
     assert all(np.isfinite(r["ate"]) for r in got)
+    # With fixes, through the add-ons chosen per attachment and the shipped stride noise.
+    fixed = score_fixes_fold(data_root, tmp_path, 2, {"pocket": "drift"}, FixPlan(every_s=20))
+    assert {r["sequence"] for r in fixed} == {r["sequence"] for r in ionet}
+    long = [r for r in fixed if r["fixes_used"] + r["fixes_rejected"] >= 2]
+    assert long and all(np.isfinite(r["filter"]) and np.isfinite(r["reset"]) for r in long)
+    assert sum(r["with_fixes"]["n"] > 0 for r in long) >= len(long) - 1  # one short block
+    assert all(r["without"]["n"] > 0 for r in fixed)
+    manifest = json.loads((tmp_path / "fold2" / "models" / "manifest.json").read_text())
+    shipped = json.loads((Path(__file__).parents[2] / "models/manifest.json").read_text())
+    assert manifest["uncertainty"] == shipped["uncertainty"]

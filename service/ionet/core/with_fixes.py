@@ -17,6 +17,7 @@ is known) and without (the plain track, turned onto the truth as `metrics.compar
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,8 +27,9 @@ from ionet.core.integrate import Trajectory
 from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare
-from ionet.core.recording import GroundTruth
-from ionet.core.tracker import Pose
+from ionet.core.recording import GroundTruth, Recording
+from ionet.core.registry import ModelRegistry
+from ionet.core.tracker import Pose, track
 
 COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
 ALIGN_M = 5.0  # reset: the line between two fixes turns the track once both are this long
@@ -190,4 +192,22 @@ def score_fixes(
         fixes_rejected=counters["fixes_rejected"],
         with_fixes=coverage(fixed, gt, True),
         without=coverage(plain, gt, False),
+    )
+
+
+def score_recording(
+    registry: ModelRegistry, rec: Recording, mode: str, pdr: Trajectory, plan: FixPlan
+) -> FixScores:
+    """One recording through `registry` in attachment `mode`, without fixes, with fixes drawn
+    by `plan` and with them smoothed, beside `pdr` (PDR's track of it) through the filter."""
+    assert rec.gt is not None
+    plain = track(registry, rec.t, rec.imu, mode)
+    fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan) if plain.poses else []
+    fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
+    smoothed = track(registry, rec.t, rec.imu, mode, fixes=fixes, smoothed=True)
+    # PDR's steps take the noise of the attachment IONet's filter used most.
+    used = Counter(p.attachment for p in fixed.poses).most_common(1)
+    noise = registry.stride_noise[used[0][0] if used else "handheld"]
+    return score_fixes(
+        plain.poses, fixed.poses, smoothed.poses, pdr, fixes, noise, rec.gt, fixed.counters
     )

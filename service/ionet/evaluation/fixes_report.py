@@ -5,46 +5,19 @@ from __future__ import annotations
 
 import sys
 import warnings
-from collections import Counter, defaultdict
+from collections import defaultdict
 
 import numpy as np
 
 from ionet.core.baselines.pdr import pdr
 from ionet.core.ionet_method import shipped
 from ionet.core.recording import Recording
-from ionet.core.tracker import track
-from ionet.core.with_fixes import (
-    COVERAGE_1,
-    COVERAGE_2,
-    FixPlan,
-    FixScores,
-    draw_fixes,
-    score_fixes,
-)
+from ionet.core.with_fixes import COVERAGE_1, COVERAGE_2, FixPlan, FixScores, score_recording
 from ionet.evaluation.report import format_table
 
 HEADER = ("sequence", "fixes", "rejected", "filter", "smoothed", "pdr+filter", "reset",
           "filter/reset", "smoothed/reset",
           "1s fixed", "2s fixed", "1s plain", "2s plain")  # fmt: skip
-
-
-def score_recording(
-    rec: Recording, plan: FixPlan, attachment: str, precision: str | None
-) -> FixScores:
-    registry = shipped(precision)
-    hint = rec.attachment if attachment == "true" else None
-    mode = hint if hint in registry.attachments else "auto"
-    assert rec.gt is not None
-    plain = track(registry, rec.t, rec.imu, mode)
-    fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan) if plain.poses else []
-    fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
-    smoothed = track(registry, rec.t, rec.imu, mode, fixes=fixes, smoothed=True)
-    # PDR's steps take the noise of the attachment IONet's filter used most.
-    used = Counter(p.attachment for p in fixed.poses).most_common(1)
-    noise = registry.stride_noise[used[0][0] if used else "handheld"]
-    return score_fixes(
-        plain.poses, fixed.poses, smoothed.poses, pdr(rec), fixes, noise, rec.gt, fixed.counters
-    )
 
 
 def _row(name: str, s: FixScores) -> list[str | float | int]:
@@ -63,7 +36,11 @@ def fixes_report(
     rows, by_source = [], defaultdict(list)
     for k, rec in enumerate(recordings, 1):
         print(f"fixes: {k}/{len(recordings)} {rec.name}", file=sys.stderr, flush=True)
-        s = score_recording(rec, plan, attachment, precision)
+        registry = shipped(precision)
+        hint = rec.attachment if attachment == "true" else None
+        s = score_recording(
+            registry, rec, hint if hint in registry.attachments else "auto", pdr(rec), plan
+        )
         rows.append(_row(rec.name, s))
         by_source[rec.source].append(s)
     means: list[list[str | float | int]] = []

@@ -2,6 +2,10 @@
 recordings through the serving path (`core.registry` + `core.tracker`), beside PDR (its
 Weinberg K refitted on the same training folds), standing still and two oracles.
 
+A second pass (`score_fixes_fold`), once the add-ons are chosen, scores each held-out segment
+with fixes drawn from its ground truth (core.with_fixes): the filter, REST's smoothing, PDR
+through the same filter and reset-at-fixes, and the uncertainty's coverage.
+
 The oracles split the error: "gt_direction" walks the model's per-stride length along the
 ground truth's direction of travel, "gt_length" the ground truth's length along the model's
 heading. Whichever of the two is closer to the model's own error is what limits it.
@@ -29,11 +33,12 @@ from ionet.core.metrics import compare, score
 from ionet.core.motion import MotionParams
 from ionet.core.readers import find_recordings
 from ionet.core.recording import ATTACHMENTS, Recording
-from ionet.core.registry import MANIFEST, ModelRegistry
+from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST, ModelRegistry
 from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
 from ionet.core.stops import Method, device_stills, rest_effect, still_drift
 from ionet.core.tracker import track
+from ionet.core.with_fixes import FixPlan, score_recording
 from ionet.training.config import TrainConfig
 from ionet.training.crossval_report import ADDONS
 from ionet.training.train import CHECKPOINT, fit
@@ -57,6 +62,7 @@ def export_fold(run: Path) -> ModelRegistry:
     out = run / "models"
     out.mkdir(exist_ok=True)
     entry, _ = export_run(run, MODEL_NAME, out)
+    shipped = json.loads((DEFAULT_MODELS_DIR / MANIFEST).read_text())
     manifest = {
         "schema_version": 1,
         "about": f"cross-validation model of {run.name}; not for shipping",
@@ -66,6 +72,8 @@ def export_fold(run: Path) -> ModelRegistry:
         "classifier": None,
         "default_precision": "fp32",
         "heading_drift": {"attachments": sorted(ATTACHMENTS)},
+        # The shipped stride noise, calibrated on fold models like these (docs/uncertainty.md).
+        "uncertainty": shipped.get("uncertainty"),
     }
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
     return ModelRegistry.load(out, precision="fp32")
@@ -153,8 +161,7 @@ def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) 
         datefmt="%H:%M:%S",
         force=True,
     )
-    recs = find_recordings(data)
-    table = fold_table(load_folds(), fold, {r.name: r.duration for r in recs})
+    recs, table = _fold_split(data, fold)
     run = out / f"fold{fold}"
     t0 = time.monotonic()
     if retrain or not (run / CHECKPOINT).is_file():
@@ -167,4 +174,34 @@ def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) 
     rows = score_fold(registry, test, train, fold)
     (run / "scores.json").write_text(json.dumps(rows, indent=1))
     log.info("done in %.0f s: %d held-out segments", time.monotonic() - t0, len(test))
+    return rows
+
+
+def _fold_split(data: Path, fold: int) -> tuple[list[Recording], dict[str, Any]]:
+    recs = find_recordings(data)
+    return recs, fold_table(load_folds(), fold, {r.name: r.duration for r in recs})
+
+
+def score_fixes_fold(
+    data: Path, out: Path, fold: int, chosen: dict[str, str], plan: FixPlan
+) -> list[dict[str, Any]]:
+    """One row per held-out segment of `fold` (its model exported by `run_fold`) with fixes
+    drawn by `plan`, through the add-ons `chosen` per attachment (crossval_report.choose_addons)."""
+    recs, table = _fold_split(data, fold)
+    registry = ModelRegistry.load(out / f"fold{fold}" / "models", precision="fp32")
+    registry.drift_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][0])
+    registry.bias_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][1])
+    k = fit_weinberg(grid(select(recs, "train", table))).k
+    rows = []
+    for rec in grid(select(recs, "test", table)):
+        mode = rec.attachment if rec.attachment in registry.attachments else "auto"
+        s = score_recording(registry, rec, mode, pdr(rec, k=k), plan)
+        rows.append({
+            "sequence": rec.name,
+            "source": rec.source,
+            "attachment": rec.attachment,
+            "fold": fold,
+            **asdict(s),
+        })  # fmt: skip
+    log.info("fold %d: %d segments with fixes", fold, len(rows))
     return rows

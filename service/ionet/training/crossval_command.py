@@ -45,15 +45,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="fold k trains with seed + k")
     p.add_argument("--dropout", type=float, default=0.25, help="LSTM dropout")
     p.add_argument("--weight-decay", type=float, default=0.0, help="AdamW's decoupled decay")
+    p.add_argument(
+        "--fixes-every",
+        type=float,
+        default=60.0,
+        help="score each held-out segment also with a fix drawn from its truth every this many "
+        "seconds (core.with_fixes)",
+    )
+    p.add_argument("--fix-sigma", type=float, default=3.0, help="the fixes' noise, m per axis")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ionet.core.split import load_split
-    from ionet.training.crossval import run_fold
+    from ionet.core.with_fixes import FixPlan
+    from ionet.training.crossval import run_fold, score_fixes_fold
     from ionet.training.crossval_report import (
         addons_markdown,
         choose_addons,
+        fixes_markdown,
+        fixes_summary,
         markdown,
         plot,
         resolve,
@@ -88,11 +99,26 @@ def run(args: argparse.Namespace) -> int:
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
         futures = [pool.submit(run_fold, cfg, args.data, args.out, f, args.retrain) for f in folds]
         rows = [r for fut in futures for r in fut.result()]
-    choice = choose_addons(rows, load_split())
-    summary = {"addons": choice, "groups": summarise(resolve(rows, choice["attachments"]))}
+        choice = choose_addons(rows, load_split())
+        plan = FixPlan(every_s=args.fixes_every, sigma_m=args.fix_sigma)
+        chosen = choice["attachments"]
+        futures = [
+            pool.submit(score_fixes_fold, args.data, args.out, f, chosen, plan) for f in folds
+        ]
+        fix_rows = [r for fut in futures for r in fut.result()]
+    summary = {
+        "addons": choice,
+        "groups": summarise(resolve(rows, chosen)),
+        "fixes": fixes_summary(fix_rows),
+    }
     (args.out / "rows.json").write_text(json.dumps(rows, indent=1))
+    (args.out / "fix_rows.json").write_text(json.dumps(fix_rows, indent=1))
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
-    table = markdown(summary["groups"]) + addons_markdown(choice)
+    table = (
+        markdown(summary["groups"])
+        + addons_markdown(choice)
+        + fixes_markdown(summary["fixes"], plan.every_s, plan.sigma_m)
+    )
     (args.out / "crossval.md").write_text(table)
     plot(summary["groups"], args.out / "crossval.png")
     print(table)

@@ -180,6 +180,73 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {g: summarise_group(groups[g]) for g in order}
 
 
+FIX_ATES = ("filter", "smoothed", "pdr_filter", "reset")
+
+
+def _pooled(cells: list[dict[str, Any]]) -> dict[str, float | int | None]:
+    """Coverage over every judged pose of the segments (each segment's share weighted by its
+    pose count)."""
+    n = sum(c["n"] for c in cells)
+    if not n:
+        return {"n": 0, "one": None, "two": None}
+    return {k: sum(c["n"] * c[k] for c in cells if c["n"]) / n for k in ("one", "two")} | {"n": n}
+
+
+def fixes_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per dataset and all: mean absolute ATE [m] from the first fix of each way to use the
+    fixes, the filter's and the smoother's ratio to reset-at-fixes and to PDR through the same
+    filter, the fix counts, and pooled coverage with fixes and without."""
+    groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[r["source"]].append(r)
+        groups["all"].append(r)
+    out = {}
+    for g in sorted(groups, key=lambda g: (g == "all", g)):
+        mine = groups[g]
+        with warnings.catch_warnings():  # a segment too short for a fix has NaN ATEs
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ate = {k: float(np.nanmean([r[k] for r in mine])) for k in FIX_ATES}
+        out[g] = {
+            "n": len(mine),
+            "ate": ate,
+            "filter_vs_reset": ate["filter"] / ate["reset"],
+            "smoothed_vs_reset": ate["smoothed"] / ate["reset"],
+            "filter_vs_pdr_filter": ate["filter"] / ate["pdr_filter"],
+            "fixes_used": sum(r["fixes_used"] for r in mine),
+            "fixes_rejected": sum(r["fixes_rejected"] for r in mine),
+            "with_fixes": _pooled([r["with_fixes"] for r in mine]),
+            "without": _pooled([r["without"] for r in mine]),
+        }
+    return out
+
+
+def fixes_markdown(summary: dict[str, Any], every_s: float, sigma_m: float) -> str:
+    """The fixes table: ATE of each way, the ratios, and coverage (1 / 2 sigma)."""
+
+    def pct(c: dict[str, Any]) -> str:
+        return "-" if c["one"] is None else f"{c['one']:.0%} / {c['two']:.0%}"
+
+    lines = [
+        f"\nWith a fix every {every_s:g} s (sigma {sigma_m:g} m, drawn from the truth): mean "
+        "absolute ATE [m] from the first fix; coverage: the share of true positions inside the "
+        "1- / 2-sigma ellipses (a 2-D Gaussian gives 39 % / 86 %)\n",
+        "| group | n | filter | smoothed | PDR + filter | reset | filter / reset | "
+        "smoothed / reset | filter / PDR + filter | fixes (rejected) | coverage with fixes | "
+        "without |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for g, s in summary.items():
+        a = s["ate"]
+        lines.append(
+            f"| {g} | {s['n']} | {a['filter']:.2f} | {a['smoothed']:.2f} | "
+            f"{a['pdr_filter']:.2f} | {a['reset']:.2f} | **{s['filter_vs_reset']:.2f}** | "
+            f"**{s['smoothed_vs_reset']:.2f}** | {s['filter_vs_pdr_filter']:.2f} | "
+            f"{s['fixes_used'] + s['fixes_rejected']} ({s['fixes_rejected']}) | "
+            f"{pct(s['with_fixes'])} | {pct(s['without'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _cell(d: dict[str, Any]) -> str:
     lo, hi = d["ci"]
     return f"{d['mean']:.2f} [{lo:.2f}, {hi:.2f}]"
