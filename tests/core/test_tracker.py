@@ -17,6 +17,7 @@ from ionet.core.registry import ModelRegistry
 from ionet.core.stops import insert_rests
 from ionet.core.synthetic import synthesize
 from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track
+from ionet.core.windows import windows_at
 
 
 @pytest.fixture(scope="module")
@@ -267,6 +268,23 @@ def test_a_phone_at_rest_stays_put_in_every_attachment(registry: ModelRegistry, 
         assert result.counters["attachment_switches"] == 0
         if attachment == "auto":  # a resting phone is not called a trolley
             assert {p.attachment for p in result.poses} == {registry.attachments[0]}
+
+
+@pytest.mark.parametrize("noise", [0.02, 0.04], ids=["hushed", "quiet"])
+def test_the_network_alone_holds_a_phone_at_rest(noise: float) -> None:
+    """The second line: with the motion detector off, the network's own length at rest is
+    under the model's floor (rest_floor_mps), while a walk's strides keep their length."""
+    alone = ModelRegistry.load()
+    alone.motion_params = None
+    for k, up in enumerate([(0, 0, 1), (0, 1, 0), (0.3, 0.5, 0.8), (-0.6, 0.1, -0.8)]):
+        x = rest(60.0, up, seed=k, noise=noise)
+        for attachment in alone.attachments:
+            end = track(alone, np.arange(len(x)) / 100.0, x, attachment).poses[-1]
+            assert np.hypot(end.x, end.y) < 0.05, (up, attachment)
+    model = alone.model(alone.defaults["handheld"])
+    walk = synthesize("handheld", duration_s=25.0, seed=3)
+    raw = model.predict(windows_at(walk.imu, np.arange(200, len(walk.t), 10)))
+    assert model.spec.rest_floor_mps > 0 and np.mean(raw[:, 0] == 0.0) < 0.01
 
 
 def with_rest(

@@ -40,6 +40,13 @@ HEADINGS: tuple[str, ...] = ("learned", "gyro", "gyro_corrected")
 _FLIP_COS = -0.9
 
 
+# The network trained with rest windows still gives a resting phone ~0.025 m/s (at most
+# 0.05 m/s over 12,000 rest windows at random attitudes, the devices' own still noise and
+# synthetic noise); twice that is walking for no one (0.4 % of the train and val walks'
+# strides at over 0.3 m/s are slower, carrying 0.02 % of their distance): docs/motion.md.
+REST_FLOOR_MPS = 0.1
+
+
 @dataclass(frozen=True)
 class FeatureSpec:
     """Everything `model_input` and `decode` need; stored verbatim in the manifest."""
@@ -57,6 +64,9 @@ class FeatureSpec:
     # True: the ONNX graph itself does the frame, normalisation and decode, taking raw
     # float32 windows and returning (dl, dpsi); `model_input` and `decode` are then not used.
     in_graph: bool = False
+    # A stride's length under this speed [m/s] is 0: what the network gives a phone at rest
+    # (0 for models exported before it; REST_FLOOR_MPS for those since).
+    rest_floor_mps: float = 0.0
 
     def __post_init__(self) -> None:
         if self.frame not in FRAMES:

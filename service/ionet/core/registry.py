@@ -140,6 +140,7 @@ class OdometryModel:
         self.batch_invariant: bool = bool(batch_invariant)
         self._session = session
         self._input = session.get_inputs()[0].name
+        self._floor_m = self.spec.rest_floor_mps * self.stride / self.spec.rate_hz  # per stride
 
     def predict(self, windows: np.ndarray) -> np.ndarray:
         """[B, window, 6] raw windows -> [B, 2] float64 (dl [m], dpsi [rad]) per stride."""
@@ -149,12 +150,15 @@ class OdometryModel:
         if self.spec.in_graph:
             if windows.ndim != 3 or windows.shape[1:] != (self.window, 6):
                 raise ModelError(f"{self.name}: windows must be [B, {self.window}, 6]")
-            return self._run(windows.astype(np.float32, copy=False)).astype(np.float64)
-        try:
-            x = model_input(windows, self.spec)
-        except ValueError as err:
-            raise ModelError(f"{self.name}: {err}") from err
-        return decode(self._run(x), windows, self.spec)
+            out = self._run(windows.astype(np.float32, copy=False)).astype(np.float64)
+        else:
+            try:
+                x = model_input(windows, self.spec)
+            except ValueError as err:
+                raise ModelError(f"{self.name}: {err}") from err
+            out = decode(self._run(x), windows, self.spec)
+        out[np.abs(out[:, 0]) < self._floor_m, 0] = 0.0
+        return out
 
     def _run(self, x: np.ndarray) -> np.ndarray:
         if len(x) <= MAX_RUN_BATCH:

@@ -14,7 +14,7 @@ import json
 import logging
 import platform
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ import numpy as np
 
 from ionet.cli_errors import CommandError
 from ionet.core.bias import GyroBiasParams
-from ionet.core.features import FeatureSpec
+from ionet.core.features import REST_FLOOR_MPS, FeatureSpec
 from ionet.core.integrate import integrate
 from ionet.core.motion import MotionParams
 from ionet.core.readers import DEFAULT_DATA
@@ -141,7 +141,7 @@ def export_run(run_dir: Path, name: str, out: Path) -> tuple[dict[str, Any], Any
     from ionet.training.train import load_checkpoint
 
     net, summary = load_checkpoint(run_dir)
-    spec = FeatureSpec.from_dict(summary["spec"])
+    spec = replace(FeatureSpec.from_dict(summary["spec"]), rest_floor_mps=REST_FLOOR_MPS)
     fp32, int8 = out / f"{name}.fp32.onnx", out / f"{name}.int8.onnx"
     export_odometry(net, fp32, spec.window, len(spec.feature_order))
     quantize_int8(fp32, int8, expected_lstms=summary["config"]["layers"])
