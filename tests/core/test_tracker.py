@@ -11,6 +11,7 @@ import pytest
 
 from ionet.core.filter import Fix
 from ionet.core.ionet_method import trajectory_of
+from ionet.core.late_fixes import StrideLog
 from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
@@ -397,6 +398,42 @@ def test_fixes_stream_bit_for_bit_as_in_one_batch(registry: ModelRegistry, walk:
         assert poses == batch.poses
     world = [p for p in batch.poses if p.t >= 2.0]
     assert {p.frame for p in world} == {"world"} and batch.poses[0].frame == "local"
+
+
+def test_a_late_fix_is_applied_at_its_own_time_as_the_batch_applies_it(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    """Fixes that arrive 0.5-7.5 s after their time, at random frame boundaries: from each
+    arrival on the stream's poses are the batch's that knew every fix from the start."""
+    rng = np.random.default_rng(7)
+    fixes = [Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
+             for t in (2.0, 9.5, 16.0, 22.0)]  # fmt: skip
+    delays = (0.5, 3.0, 7.5, 1.0)
+    batch = track(registry, walk.t, walk.imu, fixes=fixes).poses
+    for seed in range(3):
+        tracker, poses, last = Tracker(registry), [], 0
+        pending = sorted((f.t + d, k) for k, (f, d) in enumerate(zip(fixes, delays, strict=True)))
+        bounds = np.cumsum([0, *chunk_sizes(len(walk.t), seed)])
+        for a, b in itertools.pairwise(bounds):
+            while pending and pending[0][0] <= walk.t[a]:
+                tracker.add_fix(fixes[pending.pop(0)[1]])  # the 22 s fix before the 16 s one
+                last = len(poses)
+            jobs = tracker.push(walk.t[a:b], walk.imu[a:b])
+            poses += tracker.complete(jobs, run_jobs(registry, jobs))
+        assert not pending and poses[last:] == batch[last:] and poses[:last] != batch[:last]
+        assert tracker.counters["fixes_used"] + tracker.counters["fixes_rejected"] == 4
+
+
+def test_a_fix_older_than_the_kept_strides_waits_for_the_next_stride(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    tracker = Tracker(registry)
+    tracker.log = StrideLog(20)  # 2 s of strides kept
+    poses = stream(tracker, walk.t[:1500], walk.imu[:1500], [1500])
+    tracker.add_fix(Fix(float(poses[-40].t), 5.0, 5.0, 1.0))  # 4 s back: too old
+    assert tracker.counters["fixes_used"] == 0  # not re-run: it waits
+    after = stream(tracker, walk.t[1500:], walk.imu[1500:], [len(walk.t) - 1500])
+    assert tracker.counters["fixes_used"] == 1 and (after[0].x, after[0].y) == (5.0, 5.0)
 
 
 def test_the_filter_and_its_pending_fixes_resume(registry: ModelRegistry, walk: Recording) -> None:

@@ -134,23 +134,26 @@ def test_a_tap_on_the_plot_is_a_fix_the_server_applies(tmp_path: Path, width: in
         assert fix["type"] == "fix" and fix["sigma_m"] == SIGMA
         assert fix["t"] == poses[k - 1]["t"], (fix, poses[k - 1])
         np.testing.assert_allclose([fix["x"], fix["y"]], got["tapped"], rtol=0, atol=1e-6)
-        # The server: local poses before it; from the next stride on (the fix came after its
-        # time: protocol.md, Fixes) world poses, the first one at the fix.
+        # The server: local poses before it, world poses from the next one on. The fix came
+        # after its stride (protocol.md, Fixes: a late fix): the filter re-ran that stride with
+        # it, so the first world pose is one stride on from the fix.
         assert [p["frame"] for p in poses] == ["local"] * k + ["world"] * (len(poses) - k)
         assert len(poses) > k + 20
         first = poses[k]
-        np.testing.assert_allclose([first["x"], first["y"]], [fix["x"], fix["y"]], atol=1e-9)
-        np.testing.assert_allclose(first["cov"], [SIGMA**2, 0, SIGMA**2], atol=1e-9)
-        # REST, given the same samples and that fix at the stride it applied at: the same poses.
-        placed = {"t": first["t"], "x": fix["x"], "y": fix["y"], "sigma_m": fix["sigma_m"]}
-        want = rest(base, got["sent_t"], rows, [placed])
+        assert math.dist([first["x"], first["y"]], [fix["x"], fix["y"]]) < 0.5
+        # REST, given the same samples and the fix at its own time: the same poses from the
+        # fix's arrival on, and its pose at the fix.
+        want = rest(base, got["sent_t"], rows, [{n: fix[n] for n in ("t", "x", "y", "sigma_m")}])
     assert want["fixes_used"] == 1 and want["fixes_rejected"] == 0
     assert len(want["poses"]) == len(poses)
+    at = want["poses"][k - 1]
+    np.testing.assert_allclose([at["x"], at["y"]], [fix["x"], fix["y"]], atol=1e-9)
+    np.testing.assert_allclose(at["cov"], [SIGMA**2, 0, SIGMA**2], atol=1e-9)
     numbers = ("t", "x", "y", "psi", "sigma_heading")
-    p = np.array([[q[n] for n in numbers] + q["cov"] for q in poses])
-    w = np.array([[q[n] for n in numbers] + q["cov"] for q in want["poses"]])
+    p = np.array([[q[n] for n in numbers] + q["cov"] for q in poses[k:]])
+    w = np.array([[q[n] for n in numbers] + q["cov"] for q in want["poses"][k:]])
     np.testing.assert_allclose(p, w, rtol=0, atol=1e-5)
-    assert [q["frame"] for q in want["poses"]] == [q["frame"] for q in poses]
+    assert [q["frame"] for q in want["poses"][k:]] == [q["frame"] for q in poses[k:]]
     # The page: the end's counters, the readouts, the log of the change.
     assert "fixes 1 used, 0 rejected" in got["log"], got["log"]
     last = poses[-1]

@@ -18,7 +18,7 @@ from __future__ import annotations
 import bisect
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -29,6 +29,7 @@ from ionet.core.drift import DriftEliminator
 from ionet.core.filter import Fix, PoseFilter
 from ionet.core.gait import GaitSplice
 from ionet.core.geodetic import FixFrame, GeoFix
+from ionet.core.late_fixes import LATE_S, StrideInput, StrideLog, copy_filter
 from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
@@ -139,6 +140,8 @@ class Tracker:
         self.bias = GyroBias(registry.bias_params)
         params = registry.motion_params
         self.motion = MotionDetector(params) if params is not None else None
+        # The last strides' inputs, to apply a late fix at its own time (core.late_fixes).
+        self.log = StrideLog(round(LATE_S * RATE_HZ / self.stride))
         # Poses (x, y, psi) after the last strides, as far back as a stop can take them.
         self._trail: list[tuple[float, float, float]] = []
         self._trail_len = params.max_settle(self.stride) + 1 if params is not None else 0
@@ -204,10 +207,13 @@ class Tracker:
         return None if anchor is None else (anchor[0], anchor[1])
 
     def add_fix(self, fix: Fix | GeoFix) -> None:
-        """A position fix, applied after the first stride that ends at or after its time (one
-        whose time has passed: after the next stride). A geodetic one is turned into metres
-        at once; MixedFixes (a ValueError) for a fix of the other kind than the first."""
-        bisect.insort(self._fixes, self.fix_frame.metric(fix), key=lambda f: f.t)
+        """A position fix, applied after the first stride that ends at or after its time; one
+        whose stride has passed, within LATE_S, by re-running the filter from before that
+        stride (`_apply_late`); an older one after the next stride. A geodetic one is turned
+        into metres at once; MixedFixes (a ValueError) for a fix of the other kind."""
+        metric = self.fix_frame.metric(fix)
+        if not self._apply_late(metric):
+            bisect.insort(self._fixes, metric, key=lambda f: f.t)
 
     def push(self, t: np.ndarray, x: np.ndarray) -> list[WindowJob]:
         """Take raw samples t [N], x [N, 6]; return the windows whose strides they complete."""
@@ -347,39 +353,64 @@ class Tracker:
         return poses
 
     def _integrate(self, jobs: list[WindowJob], dl: list[float], dpsi: list[float]) -> list[Pose]:
-        """The filter's strides (core.filter) and the fixes due at each. A stop takes back its
-        `settled` strides: the pose returns to where it was before them (they were still:
-        what they walked and turned was the model's lag and the gyro's bias), but never to
-        before a fix."""
-        f, dt = self.filter, self.stride / RATE_HZ
-        noise, trail, keep = self.registry.stride_noise, self._trail, self._trail_len
+        """The filter's strides (core.filter) and the fixes due at each."""
         poses = []
         for job, length, turn in zip(jobs, dl, dpsi, strict=True):
-            n = min(job.settled, len(trail) - 1)
-            if n > 0:
-                f.x, f.y, f.psi = trail[-n - 1]
-                trail[-n:] = [trail[-n - 1]] * n
-            f.step(length, turn, dt, noise[job.attachment], job.moving)
-            if self.strides is not None:  # only the smoother needs the prediction
-                prior, prior_P = (f.x, f.y, f.psi, f.b), tuple(f.P)
-            placed = False
-            if self._fixes and self._fixes[0].t <= job.t:
-                while self._fixes and self._fixes[0].t <= job.t:
-                    placed |= f.frame == "local" or not f.aligned  # set, not updated
-                    f.fix(self._fixes.pop(0))
-                trail.clear()
-            if self.strides is not None:
-                post = (f.x, f.y, f.psi, f.b)
-                self.strides.append(Stride(length, dt, prior, prior_P, post, tuple(f.P),
-                                           n > 0 or placed))  # fmt: skip
-            if keep:
-                trail.append((f.x, f.y, f.psi))
-                del trail[:-keep]
-            cov, sigma = f.cov(), f.sigma_heading()
-            poses.append(
-                Pose(job.t, f.x, f.y, f.psi, job.attachment, job.moving, cov, sigma, f.frame)
-            )
+            due: list[Fix] = []
+            while self._fixes and self._fixes[0].t <= job.t:
+                due.append(self._fixes.pop(0))
+            stride = StrideInput(job.t, job.settled, job.attachment, job.moving, length, turn,
+                                 tuple(due))  # fmt: skip
+            poses.append(self._stride(stride))
         return poses
+
+    def _stride(self, s: StrideInput) -> Pose:
+        """One stride through the filter, then its fixes. A stop takes back its `settled`
+        strides: the pose returns to where it was before them (they were still: what they
+        walked and turned was the model's lag and the gyro's bias), but never to before a
+        fix."""
+        f, dt, trail = self.filter, self.stride / RATE_HZ, self._trail
+        self.log.before(f, trail)
+        n = min(s.settled, len(trail) - 1)
+        if n > 0:
+            f.x, f.y, f.psi = trail[-n - 1]
+            trail[-n:] = [trail[-n - 1]] * n
+        f.step(s.dl, s.dpsi, dt, self.registry.stride_noise[s.attachment], s.moving)
+        if self.strides is not None:  # only the smoother needs the prediction
+            prior, prior_P = (f.x, f.y, f.psi, f.b), tuple(f.P)
+        placed = False
+        for fix in s.due:
+            placed |= f.frame == "local" or not f.aligned  # set, not updated
+            f.fix(fix)
+        if s.due:
+            trail.clear()
+        if self.strides is not None:
+            post = (f.x, f.y, f.psi, f.b)
+            self.strides.append(Stride(s.dl, dt, prior, prior_P, post, tuple(f.P),
+                                       n > 0 or placed))  # fmt: skip
+        if self._trail_len:
+            trail.append((f.x, f.y, f.psi))
+            del trail[: -self._trail_len]
+        self.log.after(s)
+        return Pose(s.t, f.x, f.y, f.psi, s.attachment, s.moving, f.cov(), f.sigma_heading(),
+                    f.frame)  # fmt: skip
+
+    def _apply_late(self, fix: Fix) -> bool:
+        """A fix whose stride the filter has passed (within LATE_S): the filter re-run from
+        the kept state before that stride, the fix applied there. The poses already given
+        stand; the state after is a batch's that knew the fix. False where it is not late,
+        or too old to re-run (then it waits for the next stride)."""
+        back = self.log.rewind(fix.t)
+        if back is None:
+            return False
+        snap, inputs, at = back
+        self.filter, self._trail = copy_filter(snap.filter), list(snap.trail)
+        for k, s in enumerate(inputs):
+            if k == at:
+                due = sorted([*s.due, fix], key=lambda f: f.t)  # stable: as insort orders them
+                s = replace(s, due=tuple(due))
+            self._stride(s)
+        return True
 
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state (the registry is not part of it)."""
