@@ -30,7 +30,7 @@ def test_without_fixes_the_mean_is_the_integration_and_the_covariance_grows() ->
     traces = []
     for length, turn in zip(dl, dpsi, strict=True):
         f.step(float(length), float(turn), 0.1, NOISE, True)
-        traces.append(f.P[0] + f.P[5])
+        traces.append(f.cov()[0] + f.cov()[2])
     ref = integrate(np.arange(300), dl, dpsi)
     np.testing.assert_allclose([f.x, f.y, f.psi], [*ref.xy[-1], ref.psi[-1]], rtol=1e-12)
     assert all(b > a for a, b in itertools.pairwise(traces)) and f.frame == "local"
@@ -53,7 +53,7 @@ def test_two_fixes_find_the_heading_and_later_fixes_shrink_the_uncertainty() -> 
     assert f.frame == "world" and f.aligned and f.used == 6
     assert abs(f.psi - math.atan2(0.8, 0.6)) < 0.1
     assert max(errors[150:]) < 3.0 and errors[99] > 5.0  # unaligned until the second fix
-    assert f.sigma_heading() < 0.3 and f.P[0] < 4.0  # was pi before the second fix
+    assert f.sigma_heading() < 0.3 and f.cov()[0] < 4.0  # was pi before the second fix
 
 
 def test_an_outlier_is_rejected_and_counted_and_the_track_does_not_jump() -> None:
@@ -75,3 +75,36 @@ def test_a_fix_with_a_heading_aligns_at_once_and_the_state_round_trips() -> None
     assert f.aligned and abs(f.x - 100.0) < 1e-9 and abs(f.y - 60.0) < 1e-6
     again = PoseFilter.from_state(json.loads(json.dumps(f.state_dict())))
     assert again == f
+
+
+def test_a_walker_whose_strides_the_model_shortens_gets_their_scale_from_fixes() -> None:
+    """The truth walks 1 m/s east; the model says 0.8 m/s. With a scale prior, fixes every
+    10 s teach the filter the walker's 1.25, and between them it walks the right length."""
+    truth = np.outer(np.arange(1, 1201) * 0.1, [1.0, 0.0])
+    rng = np.random.default_rng(2)
+    errors = {}
+    for scale0 in (0.0, 0.2):
+        noise = StrideNoise(length_rel=0.05, heading=0.001, bias0=0.0, scale0=scale0)
+        f, err = PoseFilter(), []
+        for k in range(1200):
+            f.step(0.08, 0.0, 0.1, noise, True)
+            if k % 100 == 0:
+                fx, fy = truth[k] + rng.normal(0, 0.5, 2)
+                f.fix(Fix(0.0, float(fx), float(fy), 0.5))
+            err.append(math.hypot(f.x - truth[k, 0], f.y - truth[k, 1]))
+        errors[scale0] = float(np.mean(err[600:]))
+        if scale0:
+            assert abs(f.s - 1.25) < 0.05, f.s
+        else:
+            assert f.s == 1.0  # no prior: the scale is not a free state
+    assert errors[0.2] < 0.5 * errors[0.0], errors
+
+
+def test_a_state_saved_before_the_scale_loads_with_the_scale_fixed() -> None:
+    f = PoseFilter()
+    walk(f, [0.1] * 20, [0.01] * 20)
+    old = f.state_dict()
+    old["P"] = [old["P"][5 * i + j] for i in range(4) for j in range(4)]
+    del old["s"]
+    back = PoseFilter.from_state(json.loads(json.dumps(old)))
+    assert back.P == f.P and back.s == 1.0 and back.cov() == f.cov()

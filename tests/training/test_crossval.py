@@ -131,6 +131,7 @@ def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> Non
 
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:
     from ionet.core.with_fixes import FixPlan
+    from ionet.training.calibrate import load_held_out
     from ionet.training.config import TrainConfig
     from ionet.training.crossval import run_fold, score_fixes_fold
 
@@ -155,6 +156,11 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     assert long and all(np.isfinite(r["filter"]) and np.isfinite(r["reset"]) for r in long)
     assert sum(r["with_fixes"]["n"] > 0 for r in long) >= len(long) - 1  # one short block
     assert all(r["without"]["n"] > 0 for r in fixed)
+    # The tracks the stride noise is calibrated on, one per held-out segment.
+    groups = {r["sequence"]: "handheld" for r in fixed}
+    held = load_held_out(tmp_path, groups, {}, lambda name: name)
+    assert [h.name for h in held] == [r["sequence"] for r in fixed]
+    assert all(len(h.gt.t) > 1 and h.fixes and h.fixes[0].t == h.track.t[0] for h in held)
     manifest = json.loads((tmp_path / "fold2" / "models" / "manifest.json").read_text())
     shipped = json.loads((Path(__file__).parents[2] / "models/manifest.json").read_text())
     assert manifest["uncertainty"] == shipped["uncertainty"]

@@ -1,8 +1,12 @@
-"""An extended Kalman filter over (x, y, heading, heading-rate bias) between position fixes.
+"""An extended Kalman filter over (x, y, heading, heading-rate bias, length scale) between
+position fixes.
 
 Driven stride by stride by the model's polar displacements (dl, dpsi), as `core.integrate`
-is: psi' = psi + dpsi - b dt; x' = x + dl cos psi'; y' = y + dl sin psi'. Where no fix ever
-comes its mean is exactly that integration (b stays 0), and its covariance is the honest
+is: psi' = psi + dpsi - b dt; x' = x + s dl cos psi'; y' = y + s dl sin psi'. The scale s
+is the walker's stride length against the model's (a user the model never saw walks longer
+or shorter strides than it says), 1 with a prior sigma, learned from fixes like the bias.
+Where no fix ever comes its mean is exactly that integration (b stays 0, s 1), and its
+covariance is the honest
 uncertainty of the dead reckoning: it grows with each stride by the attachment's measured
 stride noise (`StrideNoise`, from cross-validated residuals: docs/uncertainty.md).
 
@@ -27,19 +31,22 @@ from typing import Any
 from ionet.core.world_fit import ALIGNED_RAD, WorldFit
 
 GATE = 13.82  # squared Mahalanobis distance of a position fix: chi-square, 2 dof, p = 0.999
+N = 5  # the state: x, y, psi, b, s; P is N x N, row-major
+X, Y, PSI, B, S = range(N)
 
 
 @dataclass(frozen=True)
 class StrideNoise:
     """Per-stride noise of an attachment's model: length (relative and absolute, m), heading
-    (rad per stride, a random walk) and the heading-rate bias (initial rad/s, random walk
-    rad/s per stride)."""
+    (rad per stride, a random walk), the heading-rate bias (initial rad/s, random walk rad/s
+    per stride) and the length scale's initial sigma (relative: 0.1 is a walker 10 % off)."""
 
     length_rel: float = 0.1
     length_abs: float = 0.005
     heading: float = 0.003
     bias0: float = 0.002
     bias_walk: float = 1e-5
+    scale0: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -57,13 +64,14 @@ class Fix:
 
 @dataclass
 class PoseFilter:
-    """Mean (x, y, psi, b) and its 4x4 covariance P (row-major), the frame and fix counts."""
+    """Mean (x, y, psi, b, s) and its covariance P (N x N, row-major), the frame and fix
+    counts."""
 
     x: float = 0.0
     y: float = 0.0
     psi: float = 0.0
     b: float = 0.0
-    P: list[float] = field(default_factory=lambda: [0.0] * 16)
+    P: list[float] = field(default_factory=lambda: [0.0] * N * N)
     frame: str = "local"
     aligned: bool = True  # the heading is known in the current frame
     # Until it is (world frame): the dead reckoning in the frame it had before the first fix
@@ -72,49 +80,64 @@ class PoseFilter:
     fit: WorldFit | None = None
     used: int = 0
     rejected: int = 0
-    started: bool = False  # the bias prior is in P (set at the first stride)
+    started: bool = False  # the bias and scale priors are in P (set at the first stride)
+    s: float = 1.0
+
+    def mean(self) -> tuple[float, ...]:
+        return self.x, self.y, self.psi, self.b, self.s
 
     def step(self, dl: float, dpsi: float, dt: float, noise: StrideNoise, moving: bool) -> None:
         """One stride. A still stride (dl = dpsi = 0) adds no length or heading noise."""
+        P = self.P
         if not self.started:
-            self.P[15] += noise.bias0**2
+            P[N * B + B] += noise.bias0**2
+            P[N * S + S] += noise.scale0**2
             self.started = True
         psi = self.psi + dpsi - self.b * dt
-        c, s = math.cos(psi), math.sin(psi)
-        P = self.P
-        # F = I except: x_psi = -dl s, x_b = dl s dt, y_psi = dl c, y_b = -dl c dt, psi_b = -dt
-        fx = (-dl * s, dl * s * dt)
-        fy = (dl * c, -dl * c * dt)
-        rows = [
-            [P[0] + fx[0] * P[8] + fx[1] * P[12], P[1] + fx[0] * P[9] + fx[1] * P[13],
-             P[2] + fx[0] * P[10] + fx[1] * P[14], P[3] + fx[0] * P[11] + fx[1] * P[15]],
-            [P[4] + fy[0] * P[8] + fy[1] * P[12], P[5] + fy[0] * P[9] + fy[1] * P[13],
-             P[6] + fy[0] * P[10] + fy[1] * P[14], P[7] + fy[0] * P[11] + fy[1] * P[15]],
-            [P[8] - dt * P[12], P[9] - dt * P[13], P[10] - dt * P[14], P[11] - dt * P[15]],
-            [P[12], P[13], P[14], P[15]],
-        ]  # fmt: skip
-        F = [[1.0, 0.0, fx[0], fx[1]], [0.0, 1.0, fy[0], fy[1]], [0.0, 0.0, 1.0, -dt],
-             [0.0, 0.0, 0.0, 1.0]]  # fmt: skip
-        Q = [0.0] * 16
+        c, sn = math.cos(psi), math.sin(psi)
+        L = self.s * dl
+        # F = I + E, E's entries: x by (psi, b, s), y by (psi, b, s), psi by b.
+        ex = (-L * sn, L * sn * dt, dl * c)
+        ey = (L * c, -L * c * dt, dl * sn)
+        # A = F P, row by row (rows b and s are P's).
+        rows = [P[N * i : N * i + N] for i in range(N)]
+        r2, r3, r4 = rows[PSI], rows[B], rows[S]
+        rows[X] = [rows[X][k] + ex[0] * r2[k] + ex[1] * r3[k] + ex[2] * r4[k] for k in range(N)]
+        rows[Y] = [rows[Y][k] + ey[0] * r2[k] + ey[1] * r3[k] + ey[2] * r4[k] for k in range(N)]
+        rows[PSI] = [r2[k] - dt * r3[k] for k in range(N)]
+        # P' = A F', column by column alike, plus the stride's noise.
+        out = [0.0] * (N * N)
+        for i, a in enumerate(rows):
+            out[N * i + X] = a[X] + ex[0] * a[PSI] + ex[1] * a[B] + ex[2] * a[S]
+            out[N * i + Y] = a[Y] + ey[0] * a[PSI] + ey[1] * a[B] + ey[2] * a[S]
+            out[N * i + PSI] = a[PSI] - dt * a[B]
+            out[N * i + B], out[N * i + S] = a[B], a[S]
         if moving:
             var_l = (noise.length_rel * dl) ** 2 + noise.length_abs**2
             var_h = noise.heading**2
-            g_l = (c, s, 0.0, 0.0)
-            g_h = (-dl * s, dl * c, 1.0, 0.0)
+            g_l = (c, sn, 0.0)
+            g_h = (-L * sn, L * c, 1.0)
             for i in range(3):
                 for j in range(3):
-                    Q[4 * i + j] = g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
-        Q[15] = noise.bias_walk**2
-        self.P = [
-            sum(rows[i][k] * F[j][k] for k in range(4)) + Q[4 * i + j]
-            for i in range(4)
-            for j in range(4)
-        ]
+                    out[N * i + j] += g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
+        out[N * B + B] += noise.bias_walk**2
+        self.P = out
         if self.raw is not None:
             rx, ry, rpsi = self.raw
             rpsi += dpsi - self.b * dt
-            self.raw = [rx + dl * math.cos(rpsi), ry + dl * math.sin(rpsi), rpsi]
-        self.x, self.y, self.psi = self.x + dl * c, self.y + dl * s, psi
+            self.raw = [rx + L * math.cos(rpsi), ry + L * math.sin(rpsi), rpsi]
+        self.x, self.y, self.psi = self.x + L * c, self.y + L * sn, psi
+
+    def set_world(self, x: float, y: float, pos_var: float, psi: float, psi_var: float) -> None:
+        """Place the mean in the world frame with independent position and heading variances,
+        keeping the bias's and the scale's."""
+        keep = self.P[N * B + B], self.P[N * S + S]
+        self.x, self.y, self.psi = x, y, psi
+        self.P = [0.0] * (N * N)
+        self.P[N * X + X] = self.P[N * Y + Y] = pos_var
+        self.P[N * PSI + PSI] = psi_var
+        self.P[N * B + B], self.P[N * S + S] = keep
+        self.frame = "world"
 
     def fix(self, f: Fix) -> bool:
         """Apply a fix; False where the gate rejected it (counted)."""
@@ -142,55 +165,50 @@ class PoseFilter:
             turn = f.heading - rpsi
             self.fit.angle = (turn + math.pi) % (2 * math.pi) - math.pi
             self.fit.var = (f.sigma_heading or 0.1) ** 2
-        self.x, self.y, pos_var = self.fit.place(rx, ry)
-        self.psi = rpsi + self.fit.angle
-        bias_var = self.P[15]
-        self.P = [0.0] * 16
-        self.P[0] = self.P[5] = pos_var
-        self.P[10], self.P[15] = self.fit.var, bias_var
+        x, y, pos_var = self.fit.place(rx, ry)
+        self.set_world(x, y, pos_var, rpsi + self.fit.angle, self.fit.var)
         if self.fit.var <= ALIGNED_RAD**2:
             self.aligned, self.raw, self.fit = True, None, None
 
     def _update_position(self, zx: float, zy: float, r: float) -> bool:
         P = self.P
         ix, iy = zx - self.x, zy - self.y
-        sxx, sxy, syy = P[0] + r, P[1], P[5] + r
+        sxx, sxy, syy = P[N * X + X] + r, P[N * X + Y], P[N * Y + Y] + r
         det = sxx * syy - sxy * sxy
         if det <= 0:
             return False
         ixx, ixy, iyy = syy / det, -sxy / det, sxx / det  # S^-1
         if ix * (ixx * ix + ixy * iy) + iy * (ixy * ix + iyy * iy) > GATE:
             return False
-        # K = P H^T S^-1 with H picking x, y: columns 0 and 1 of P.
+        # K = P H^T S^-1 with H picking x, y: columns x and y of P.
         K = [
-            (P[4 * i] * ixx + P[4 * i + 1] * ixy, P[4 * i] * ixy + P[4 * i + 1] * iyy)
-            for i in range(4)
+            (P[N * i + X] * ixx + P[N * i + Y] * ixy, P[N * i + X] * ixy + P[N * i + Y] * iyy)
+            for i in range(N)
         ]
-        mean = [self.x, self.y, self.psi, self.b]
-        mean = [mean[i] + K[i][0] * ix + K[i][1] * iy for i in range(4)]
-        self.x, self.y, self.psi, self.b = mean
-        # Joseph-free form P - K H P (P symmetric): K [row 0; row 1] of P.
+        m = [v + K[i][0] * ix + K[i][1] * iy for i, v in enumerate(self.mean())]
+        self.x, self.y, self.psi, self.b, self.s = m
+        # P - K H P (P symmetric): K times rows x and y of P.
         self.P = [
-            P[4 * i + j] - K[i][0] * P[j] - K[i][1] * P[4 + j] for i in range(4) for j in range(4)
+            P[N * i + j] - K[i][0] * P[N * X + j] - K[i][1] * P[N * Y + j]
+            for i in range(N)
+            for j in range(N)
         ]
         return True
 
     def _update_heading(self, z: float, r: float) -> None:
         P = self.P
         inn = (z - self.psi + math.pi) % (2 * math.pi) - math.pi
-        s = P[10] + r
-        K = [P[4 * i + 2] / s for i in range(4)]
-        self.x, self.y, self.psi, self.b = (
-            self.x + K[0] * inn, self.y + K[1] * inn, self.psi + K[2] * inn, self.b + K[3] * inn
-        )  # fmt: skip
-        self.P = [P[4 * i + j] - K[i] * P[8 + j] for i in range(4) for j in range(4)]
+        k = [P[N * i + PSI] / (P[N * PSI + PSI] + r) for i in range(N)]
+        m = [v + k[i] * inn for i, v in enumerate(self.mean())]
+        self.x, self.y, self.psi, self.b, self.s = m
+        self.P = [P[N * i + j] - k[i] * P[N * PSI + j] for i in range(N) for j in range(N)]
 
     def cov(self) -> tuple[float, float, float]:
         """The position covariance (cxx, cxy, cyy), m^2."""
-        return self.P[0], self.P[1], self.P[5]
+        return self.P[N * X + X], self.P[N * X + Y], self.P[N * Y + Y]
 
     def sigma_heading(self) -> float:
-        return math.sqrt(max(self.P[10], 0.0))
+        return math.sqrt(max(self.P[N * PSI + PSI], 0.0))
 
     def state_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -198,4 +216,7 @@ class PoseFilter:
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> PoseFilter:
         fit = state.get("fit")
-        return cls(**{**state, "P": list(state["P"]), "fit": fit and WorldFit(**fit)})
+        P = list(state["P"])
+        if len(P) == 16:  # saved before the length scale: (x, y, psi, b), scale not learned
+            P = [P[4 * i + j] if i < 4 and j < 4 else 0.0 for i in range(N) for j in range(N)]
+        return cls(**{**state, "P": P, "fit": fit and WorldFit(**fit)})

@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ionet.core.filter import PSI, B, N, S, X, Y
+
 if TYPE_CHECKING:  # the tracker records strides for this module: no import back at run time
     from ionet.core.tracker import Pose
 
@@ -26,7 +28,7 @@ JITTER = 1e-12  # added to a prediction's covariance so that a zero-variance one
 @dataclass(frozen=True)
 class Stride:
     """One stride of the forward filter: its input (dl, dt), the predicted mean (x, y, psi,
-    b) and covariance, the updated ones after its fixes, and whether its state was set."""
+    b, s) and covariance, the updated ones after its fixes, and whether its state was set."""
 
     dl: float
     dt: float
@@ -38,12 +40,13 @@ class Stride:
 
 
 def _jacobian(s: Stride) -> np.ndarray:
-    psi = s.prior[2]
+    psi, scale = s.prior[PSI], s.prior[S]
     c, sn = math.cos(psi), math.sin(psi)
-    F = np.eye(4)
-    F[0, 2], F[0, 3] = -s.dl * sn, s.dl * sn * s.dt
-    F[1, 2], F[1, 3] = s.dl * c, -s.dl * c * s.dt
-    F[2, 3] = -s.dt
+    L = scale * s.dl
+    F = np.eye(N)
+    F[X, PSI], F[X, B], F[X, S] = -L * sn, L * sn * s.dt, s.dl * c
+    F[Y, PSI], F[Y, B], F[Y, S] = L * c, -L * c * s.dt, s.dl * sn
+    F[PSI, B] = -s.dt
     return F
 
 
@@ -53,16 +56,16 @@ def smooth(poses: list[Pose], strides: list[Stride]) -> list[Pose]:
     if not strides:
         return poses
     m = np.array(strides[-1].post)
-    P = np.array(strides[-1].post_P).reshape(4, 4)
+    P = np.array(strides[-1].post_P).reshape(N, N)
     out = [_pose(poses[-1], m, P)]
     for k in range(len(strides) - 2, -1, -1):
         here, after = strides[k], strides[k + 1]
-        m_k, P_k = np.array(here.post), np.array(here.post_P).reshape(4, 4)
+        m_k, P_k = np.array(here.post), np.array(here.post_P).reshape(N, N)
         if after.reset:
             m, P = m_k, P_k
         else:
             F = _jacobian(after)
-            Pp = np.array(after.prior_P).reshape(4, 4) + JITTER * np.eye(4)
+            Pp = np.array(after.prior_P).reshape(N, N) + JITTER * np.eye(N)
             C = np.linalg.solve(Pp, F @ P_k).T  # P_k F' Pp^-1, Pp and P_k symmetric
             m = m_k + C @ (m - np.array(after.prior))
             P = P_k + C @ (P - Pp) @ C.T
@@ -71,7 +74,7 @@ def smooth(poses: list[Pose], strides: list[Stride]) -> list[Pose]:
 
 
 def _pose(p: Pose, m: np.ndarray, P: np.ndarray) -> Pose:
-    cov = (float(P[0, 0]), float(P[0, 1]), float(P[1, 1]))
-    sigma = math.sqrt(max(float(P[2, 2]), 0.0))
-    return replace(p, x=float(m[0]), y=float(m[1]), psi=float(m[2]), cov=cov,
+    cov = (float(P[X, X]), float(P[X, Y]), float(P[Y, Y]))
+    sigma = math.sqrt(max(float(P[PSI, PSI]), 0.0))
+    return replace(p, x=float(m[X]), y=float(m[Y]), psi=float(m[PSI]), cov=cov,
                    sigma_heading=sigma)  # fmt: skip

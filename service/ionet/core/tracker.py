@@ -377,7 +377,7 @@ class Tracker:
             trail[-n:] = [trail[-n - 1]] * n
         f.step(s.dl, s.dpsi, dt, self.registry.stride_noise[s.attachment], s.moving)
         if self.strides is not None:  # only the smoother needs the prediction
-            prior, prior_P = (f.x, f.y, f.psi, f.b), tuple(f.P)
+            prior, prior_P = f.mean(), tuple(f.P)
         placed = False
         for fix in s.due:
             placed |= f.frame == "local" or not f.aligned  # set, not updated
@@ -385,7 +385,7 @@ class Tracker:
         if s.due:
             trail.clear()
         if self.strides is not None:
-            post = (f.x, f.y, f.psi, f.b)
+            post = f.mean()
             self.strides.append(Stride(s.dl, dt, prior, prior_P, post, tuple(f.P),
                                        n > 0 or placed))  # fmt: skip
         if self._trail_len:
@@ -551,11 +551,8 @@ def _smoothed(
         return tracker.complete(jobs, out), tracker.counters
     forward = Tracker(registry, attachment, initial, record=True)
     pf = forward.filter
-    pf.x, pf.y, pos_var = fit.place(pf.x, pf.y)
-    pf.psi += fit.angle
-    pf.P[0] = pf.P[5] = pos_var
-    pf.P[10] = fit.var
-    pf.frame = "world"
+    x, y, pos_var = fit.place(pf.x, pf.y)
+    pf.set_world(x, y, pos_var, pf.psi + fit.angle, fit.var)
     for f in fixes:
         forward.add_fix(f)
     poses = forward.complete(jobs, out)

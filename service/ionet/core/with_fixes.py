@@ -85,12 +85,22 @@ def reset_at_fixes(track: Trajectory, fixes: list[Fix]) -> Trajectory:
     return Trajectory(t=track.t, xy=xy, psi=track.psi)
 
 
-def filter_track(
-    track: Trajectory, fixes: list[Fix], noise: StrideNoise
-) -> tuple[Trajectory, PoseFilter]:
+@dataclass(frozen=True)
+class Filtered:
+    """A track through the filter: its poses, the filter at the end, and per pose the
+    position covariance [K, 3] and whether its heading is known in the world frame."""
+
+    track: Trajectory
+    filter: PoseFilter
+    cov: np.ndarray
+    known: np.ndarray
+
+
+def filter_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Filtered:
     """A track's own strides (length and turn between its poses) through the filter."""
     f, pending = PoseFilter(), list(fixes)
-    xy = np.empty_like(track.xy)
+    xy, cov = np.empty_like(track.xy), np.empty((len(track.t), 3))
+    known = np.zeros(len(track.t), dtype=bool)
     steps = np.diff(track.xy, axis=0, prepend=track.xy[:1])
     heading = np.arctan2(steps[:, 1], steps[:, 0])
     dt = np.diff(track.t, prepend=track.t[:1])
@@ -103,8 +113,9 @@ def filter_track(
         f.step(dl, turn, float(dt[k]), noise, dl > 0)
         while pending and pending[0].t <= track.t[k]:
             f.fix(pending.pop(0))
-        xy[k] = (f.x, f.y)
-    return Trajectory(t=track.t, xy=xy, psi=track.psi), f
+        xy[k], cov[k] = (f.x, f.y), f.cov()
+        known[k] = f.frame == "world" and f.sigma_heading() < 1.0
+    return Filtered(Trajectory(t=track.t, xy=xy, psi=track.psi), f, cov, known)
 
 
 def _within(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -131,11 +142,19 @@ def coverage(poses: list[Pose], gt: GroundTruth, with_fixes: bool) -> Coverage:
     t = np.array([p.t for p in poses])
     xy = np.array([(p.x, p.y) for p in poses]).reshape(-1, 2)
     cov = np.array([p.cov for p in poses]).reshape(-1, 3)
+    known = np.array([p.frame == "world" and p.sigma_heading < 1.0 for p in poses], bool)
+    return coverage_of(Trajectory(t=t, xy=xy, psi=np.zeros(len(t))), cov, known, gt, with_fixes)
+
+
+def coverage_of(
+    track: Trajectory, cov: np.ndarray, known: np.ndarray, gt: GroundTruth, with_fixes: bool
+) -> Coverage:
+    """`coverage` of a track with its covariances [K, 3] and known-heading flags [K]."""
+    t, xy = track.t, track.xy
     if with_fixes:
-        keep = np.array([p.frame == "world" and p.sigma_heading < 1.0 for p in poses], bool)
-        t, xy, cov = t[keep], xy[keep], cov[keep]
+        t, xy, cov = t[known], xy[known], cov[known]
     elif len(t):
-        a = compare(Trajectory(t=t, xy=xy, psi=np.zeros(len(t))), gt).alignment
+        a = compare(track, gt).alignment
         c, s = math.cos(a.angle), math.sin(a.angle)
         xy = a.apply(xy)
         xx, cxy, yy = cov.T
@@ -182,7 +201,7 @@ def score_fixes(
     `counters`: the fixed run's."""
     since = fixes[0].t if fixes else math.inf
     reset = reset_at_fixes(trajectory_of(plain), fixes)
-    pdr_f, _ = filter_track(pdr, fixes, noise)
+    pdr_f = filter_track(pdr, fixes, noise).track
     return FixScores(
         filter=absolute_ate(trajectory_of(fixed), gt, since),
         smoothed=absolute_ate(trajectory_of(smoothed), gt, since),
@@ -195,9 +214,18 @@ def score_fixes(
     )
 
 
+@dataclass(frozen=True)
+class FixRun:
+    """One recording scored with fixes, with the fixes and its poses without them."""
+
+    scores: FixScores
+    plain: list[Pose]
+    fixes: list[Fix]
+
+
 def score_recording(
     registry: ModelRegistry, rec: Recording, mode: str, pdr: Trajectory, plan: FixPlan
-) -> FixScores:
+) -> FixRun:
     """One recording through `registry` in attachment `mode`, without fixes, with fixes drawn
     by `plan` and with them smoothed, beside `pdr` (PDR's track of it) through the filter."""
     assert rec.gt is not None
@@ -208,6 +236,7 @@ def score_recording(
     # PDR's steps take the noise of the attachment IONet's filter used most.
     used = Counter(p.attachment for p in fixed.poses).most_common(1)
     noise = registry.stride_noise[used[0][0] if used else "handheld"]
-    return score_fixes(
+    scores = score_fixes(
         plain.poses, fixed.poses, smoothed.poses, pdr, fixes, noise, rec.gt, fixed.counters
     )
+    return FixRun(scores, plain.poses, fixes)

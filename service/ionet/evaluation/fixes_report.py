@@ -38,9 +38,8 @@ def fixes_report(
         print(f"fixes: {k}/{len(recordings)} {rec.name}", file=sys.stderr, flush=True)
         registry = shipped(precision)
         hint = rec.attachment if attachment == "true" else None
-        s = score_recording(
-            registry, rec, hint if hint in registry.attachments else "auto", pdr(rec), plan
-        )
+        mode = hint if hint in registry.attachments else "auto"
+        s = score_recording(registry, rec, mode, pdr(rec), plan).scores
         rows.append(_row(rec.name, s))
         by_source[rec.source].append(s)
     means: list[list[str | float | int]] = []

@@ -38,13 +38,16 @@ from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
 from ionet.core.stops import Method, device_stills, rest_effect, still_drift
 from ionet.core.tracker import track
-from ionet.core.with_fixes import FixPlan, score_recording
+from ionet.core.with_fixes import FixPlan, FixRun, score_recording
 from ionet.training.config import TrainConfig
 from ionet.training.crossval_report import ADDONS
 from ionet.training.train import CHECKPOINT, fit
 
 log = logging.getLogger("ionet.crossval")
 MODEL_NAME = "fold-joint"
+# Per fold: each held-out segment's poses without fixes, its truth at their times and its
+# fixes, for the stride noise's calibration (training.calibrate).
+HELD_OUT = "held_out.npz"
 # Every held-out segment goes through the serving path (motion detector on) with each add-on
 # variant of crossval_report.ADDONS; "ionet_nomotion" is plain without the motion stage, to
 # show what that stage does.
@@ -155,12 +158,7 @@ def _variant_track(
 
 def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) -> list[dict]:
     """Train (unless a checkpoint is there), export and score one fold; rows also to disk."""
-    logging.basicConfig(
-        level=logging.INFO,
-        format=f"%(asctime)s fold {fold} %(message)s",
-        datefmt="%H:%M:%S",
-        force=True,
-    )
+    _log_as(fold)
     recs, table = _fold_split(data, fold)
     run = out / f"fold{fold}"
     t0 = time.monotonic()
@@ -177,6 +175,15 @@ def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) 
     return rows
 
 
+def _log_as(fold: int) -> None:
+    logging.basicConfig(
+        level=logging.INFO,
+        format=f"%(asctime)s fold {fold} %(message)s",
+        datefmt="%H:%M:%S",
+        force=True,
+    )
+
+
 def _fold_split(data: Path, fold: int) -> tuple[list[Recording], dict[str, Any]]:
     recs = find_recordings(data)
     return recs, fold_table(load_folds(), fold, {r.name: r.duration for r in recs})
@@ -187,21 +194,40 @@ def score_fixes_fold(
 ) -> list[dict[str, Any]]:
     """One row per held-out segment of `fold` (its model exported by `run_fold`) with fixes
     drawn by `plan`, through the add-ons `chosen` per attachment (crossval_report.choose_addons)."""
+    _log_as(fold)
     recs, table = _fold_split(data, fold)
     registry = ModelRegistry.load(out / f"fold{fold}" / "models", precision="fp32")
     registry.drift_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][0])
     registry.bias_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][1])
     k = fit_weinberg(grid(select(recs, "train", table))).k
-    rows = []
-    for rec in grid(select(recs, "test", table)):
+    rows: list[dict[str, Any]] = []
+    arrays: dict[str, np.ndarray] = {}
+    for i, rec in enumerate(grid(select(recs, "test", table))):
         mode = rec.attachment if rec.attachment in registry.attachments else "auto"
-        s = score_recording(registry, rec, mode, pdr(rec, k=k), plan)
+        got = score_recording(registry, rec, mode, pdr(rec, k=k), plan)
         rows.append({
             "sequence": rec.name,
             "source": rec.source,
             "attachment": rec.attachment,
             "fold": fold,
-            **asdict(s),
+            **asdict(got.scores),
         })  # fmt: skip
-    log.info("fold %d: %d segments with fixes", fold, len(rows))
+        arrays |= {f"{i}.{key}": a for key, a in _held_out(rec, got).items()}
+    arrays["names"] = np.array([r["sequence"] for r in rows])
+    np.savez_compressed(out / f"fold{fold}" / HELD_OUT, allow_pickle=False, **arrays)
+    log.info("%d held-out segments with fixes", len(rows))
     return rows
+
+
+def _held_out(rec: Recording, got: FixRun) -> dict[str, np.ndarray]:
+    assert rec.gt is not None
+    t = np.array([p.t for p in got.plain])
+    truth, ok = positions_at(rec.gt, t)
+    return {
+        "t": t,
+        "xy": np.array([(p.x, p.y) for p in got.plain]).reshape(-1, 2),
+        "psi": np.array([p.psi for p in got.plain]),
+        "truth": truth,
+        "ok": ok,
+        "fixes": np.array([(f.t, f.x, f.y, f.sigma_m) for f in got.fixes]).reshape(-1, 4),
+    }

@@ -6,9 +6,11 @@ import argparse
 import json
 import logging
 import multiprocessing as mp
+from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from ionet.cli_errors import CommandError
 from ionet.core.folds import load_folds
@@ -53,12 +55,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "seconds (core.with_fixes)",
     )
     p.add_argument("--fix-sigma", type=float, default=3.0, help="the fixes' noise, m per axis")
+    p.add_argument(
+        "--write-uncertainty",
+        type=Path,
+        metavar="MANIFEST",
+        help="write the stride noise calibrated on the held-out tracks outside test into this "
+        "manifest's uncertainty block (training.calibrate; default: only report it)",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ionet.core.split import load_split
     from ionet.core.with_fixes import FixPlan
+    from ionet.training.calibrate import markdown as calibration_markdown
+    from ionet.training.calibrate import uncertainty_block
     from ionet.training.crossval import run_fold, score_fixes_fold
     from ionet.training.crossval_report import (
         addons_markdown,
@@ -111,15 +122,50 @@ def run(args: argparse.Namespace) -> int:
         "groups": summarise(resolve(rows, chosen)),
         "fixes": fixes_summary(fix_rows),
     }
+    calibrated = _calibrate(args.out, fix_rows, args.jobs)
+    if args.write_uncertainty:
+        _write_uncertainty(args.write_uncertainty, uncertainty_block(calibrated))
     (args.out / "rows.json").write_text(json.dumps(rows, indent=1))
     (args.out / "fix_rows.json").write_text(json.dumps(fix_rows, indent=1))
+    (args.out / "uncertainty.json").write_text(json.dumps(calibrated, indent=1))
     (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
     table = (
         markdown(summary["groups"])
         + addons_markdown(choice)
         + fixes_markdown(summary["fixes"], plan.every_s, plan.sigma_m)
+        + calibration_markdown(calibrated)
     )
     (args.out / "crossval.md").write_text(table)
     plot(summary["groups"], args.out / "crossval.png")
     print(table)
     return 0
+
+
+def _calibrate(out: Path, fix_rows: list[dict[str, Any]], jobs: int) -> dict[str, Any]:
+    """The stride noise per attachment calibrated on the held-out tracks the fixes pass saved,
+    starting from the shipped manifest's."""
+    from ionet.core.filter import StrideNoise
+    from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
+    from ionet.core.split import load_split
+    from ionet.training.calibrate import calibrate, load_held_out
+    from ionet.training.crossval_report import base_name, choice_group
+
+    shipped = json.loads((DEFAULT_MODELS_DIR / MANIFEST).read_text())
+    noise = (shipped.get("uncertainty") or {}).get("attachments", {})
+    current = defaultdict(StrideNoise, {a: StrideNoise(**v) for a, v in noise.items()})
+    groups = {r["sequence"]: choice_group(r["attachment"]) for r in fix_rows}
+    segments = load_held_out(out, groups, load_split(), base_name)
+    return calibrate(segments, current, jobs)
+
+
+def _write_uncertainty(manifest: Path, block: dict[str, dict[str, float]]) -> None:
+    doc = json.loads(manifest.read_text())
+    doc["uncertainty"] = {
+        "about": "per-stride noise of the filter (core.filter.StrideNoise) per attachment, "
+        "calibrated on the cross-validated held-out tracks outside the test split by `ionet "
+        "crossval --write-uncertainty` (training.calibrate): the grid value whose 1- and "
+        "2-sigma ellipses, without fixes and with a fix a minute, hold shares of the true "
+        "positions nearest a 2-D Gaussian's (docs/uncertainty.md); body walks judged handheld",
+        "attachments": block,
+    }
+    manifest.write_text(json.dumps(doc, indent=1) + "\n")

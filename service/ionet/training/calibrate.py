@@ -1,0 +1,158 @@
+"""The filter's stride noise per attachment, calibrated on cross-validated held-out tracks
+(`ionet crossval` writes them per fold; docs/uncertainty.md).
+
+For each attachment, every candidate of `GRID` runs the held-out segments recorded with it
+(outside the test split: nothing is tuned on test) through the filter
+(core.with_fixes.filter_track), without fixes and with the segment's fixes, and pools over
+their poses the share of true positions inside the 1- and 2-sigma ellipses. The candidate
+whose four shares miss a 2-D Gaussian's 39 % and 86 % by the least (sum of squares) wins.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ionet.core.filter import Fix, StrideNoise
+from ionet.core.integrate import Trajectory
+from ionet.core.recording import GroundTruth
+from ionet.core.with_fixes import COVERAGE_1, COVERAGE_2, coverage_of, filter_track
+
+GRID: dict[str, tuple[float, ...]] = {
+    "length_rel": (0.05, 0.1, 0.2),
+    "heading": (0.003, 0.01, 0.03),
+    "bias0": (0.001, 0.003, 0.01, 0.03),
+    "scale0": (0.0, 0.05, 0.1, 0.2),
+}
+CONDITIONS = ("without", "with_fixes")
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """One held-out segment: its plain track, truth at the track's times and fixes."""
+
+    name: str
+    group: str  # the manifest attachment whose noise it judges
+    test: bool  # in the test split: scored, never tuned on
+    track: Trajectory
+    gt: GroundTruth
+    fixes: list[Fix]
+
+
+def load_held_out(
+    run: Path, groups: dict[str, str], split: dict[str, Any], base: Any
+) -> list[HeldOut]:
+    """Every fold's held-out segments of a crossval run; `groups`: sequence -> attachment
+    group; `base`: sequence -> recording name (for the split)."""
+    out = []
+    for path in sorted(run.glob("fold*/held_out.npz")):
+        with np.load(path) as z:
+            for i, name in enumerate(z["names"].tolist()):
+                t, ok = z[f"{i}.t"], z[f"{i}.ok"]
+                out.append(
+                    HeldOut(
+                        name=name,
+                        group=groups[name],
+                        test=split.get(base(name)) == "test",
+                        track=Trajectory(t=t, xy=z[f"{i}.xy"], psi=z[f"{i}.psi"]),
+                        gt=GroundTruth(t=t[ok], xy=z[f"{i}.truth"][ok]),
+                        fixes=[Fix(*map(float, row)) for row in z[f"{i}.fixes"]],
+                    )
+                )
+    return out
+
+
+def coverages(segments: list[HeldOut], noise: StrideNoise) -> dict[str, dict[str, float]]:
+    """Pooled 1- and 2-sigma shares (and the pose count) without fixes and with them."""
+    sums = {c: np.zeros(3) for c in CONDITIONS}
+    for seg in segments:
+        for cond, fixes in (("without", []), ("with_fixes", seg.fixes)):
+            f = filter_track(seg.track, fixes, noise)
+            got = coverage_of(f.track, f.cov, f.known, seg.gt, cond == "with_fixes")
+            if got.n:
+                sums[cond] += (got.n, got.n * got.one, got.n * got.two)
+    return {c: {"n": int(s[0]), "one": s[1] / s[0] if s[0] else math.nan,
+                "two": s[2] / s[0] if s[0] else math.nan} for c, s in sums.items()}  # fmt: skip
+
+
+def miss(cov: dict[str, dict[str, float]]) -> float:
+    """Squared distance of the four shares from the Gaussian's (a share not measured: 0)."""
+    total = 0.0
+    for c in CONDITIONS:
+        if cov[c]["n"]:
+            total += (cov[c]["one"] - COVERAGE_1) ** 2 + (cov[c]["two"] - COVERAGE_2) ** 2
+    return total
+
+
+def calibrate_group(
+    segments: list[HeldOut], current: StrideNoise, grid: dict[str, tuple[float, ...]] = GRID
+) -> dict[str, Any]:
+    """The best candidate of `grid` for one attachment, with coverage before (`current`) and
+    after, on the segments outside the test split (tuned) and on those in it (reported)."""
+    tune = [s for s in segments if not s.test]
+    test = [s for s in segments if s.test]
+    best, best_miss = current, miss(coverages(tune, current))
+    for values in itertools.product(*grid.values()):
+        cand = replace(current, **dict(zip(grid, values, strict=True)))
+        m = miss(coverages(tune, cand))
+        if m < best_miss:
+            best, best_miss = cand, m
+    return {
+        "segments": {"tuned": len(tune), "test": len(test)},
+        "before": {"noise": asdict(current), "tuned": coverages(tune, current),
+                   "test": coverages(test, current)},
+        "after": {"noise": asdict(best), "tuned": coverages(tune, best),
+                  "test": coverages(test, best)},
+    }  # fmt: skip
+
+
+def calibrate(
+    segments: list[HeldOut], current: dict[str, StrideNoise], jobs: int = 2
+) -> dict[str, dict[str, Any]]:
+    """Per attachment group (those with a held-out segment outside test), side by side."""
+    groups = sorted({s.group for s in segments if not s.test})
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = {
+            g: pool.submit(calibrate_group, [s for s in segments if s.group == g], current[g])
+            for g in groups
+        }
+        return {g: fut.result() for g, fut in futures.items()}
+
+
+def uncertainty_block(result: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """The manifest's `uncertainty.attachments`: the calibrated noise, the defaults left out."""
+    keep = tuple(GRID)
+    return {g: {k: r["after"]["noise"][k] for k in keep} for g, r in result.items()}
+
+
+def markdown(result: dict[str, dict[str, Any]]) -> str:
+    """Coverage before and after, tuned and test segments, without and with fixes."""
+
+    def cell(c: dict[str, float]) -> str:
+        return "-" if not c["n"] else f"{c['one']:.0%} / {c['two']:.0%}"
+
+    lines = [
+        "\nStride noise calibrated on the held-out tracks outside test (1- / 2-sigma coverage; "
+        f"a 2-D Gaussian gives {COVERAGE_1:.0%} / {COVERAGE_2:.0%})\n",
+        "| attachment | segments tuned / test | noise (length_rel, heading, bias0, scale0) | "
+        "tuned, without fixes | with fixes | test, without fixes | with fixes |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g, r in result.items():
+        for when in ("before", "after"):
+            d = r[when]
+            n = d["noise"]
+            lines.append(
+                f"| {g} ({when}) | {r['segments']['tuned']} / {r['segments']['test']} | "
+                f"{n['length_rel']:g}, {n['heading']:g}, {n['bias0']:g}, {n['scale0']:g} | "
+                f"{cell(d['tuned']['without'])} | {cell(d['tuned']['with_fixes'])} | "
+                f"{cell(d['test']['without'])} | {cell(d['test']['with_fixes'])} |"
+            )
+    return "\n".join(lines) + "\n"
