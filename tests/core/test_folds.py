@@ -6,7 +6,7 @@ from collections import Counter
 
 import numpy as np
 
-from ionet.core.folds import BLOCKS, fold_table, load_folds, make_folds
+from ionet.core.folds import BLOCKS, BY_USER, fold_table, load_folds, make_folds
 from ionet.core.readers import find_recordings
 from ionet.core.split import select
 from ionet.core.synthetic import synthesize
@@ -62,3 +62,18 @@ def test_time_blocks_leave_a_gap_around_the_held_out_block() -> None:
 def test_committed_folds_cover_the_datasets(data_root) -> None:
     recs = find_recordings(data_root)
     assert load_folds()["sequences"] == make_folds(recs, load_folds()["k"])["sequences"]
+
+
+def test_folds_by_walker_hold_out_every_walk_of_one_person_and_train_on_the_rest() -> None:
+    by_user, whole = load_folds(BY_USER), load_folds()
+    assert set(by_user["sequences"]) == set(whole["sequences"])
+    durations = dict.fromkeys(whole["sequences"], 60.0)
+    for fold in range(by_user["k"]):
+        table = fold_table(by_user, fold, durations)
+        held = sorted(n for n, v in table.items() if v == "test")
+        people = {n.split("/")[2] if n.startswith("oxiod") else n.split("/")[1].split("_")[0]
+                  for n in held}  # fmt: skip
+        assert len(held) >= 1 and len(people) == 1, held
+        others = [n for n, v in by_user["sequences"].items() if v >= by_user["k"]]
+        assert all(table[n] == "train" for n in others)  # ADVIO, trolley, pocket: always
+    assert by_user["sequences"]["advio/advio-01"] >= by_user["k"]

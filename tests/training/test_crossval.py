@@ -16,9 +16,12 @@ from ionet.training.crossval_report import (
     choose_addons,
     fixes_markdown,
     fixes_summary,
+    length_by_walker,
+    length_markdown,
     markdown,
     resolve,
     summarise,
+    walker_of,
 )
 
 pytestmark = pytest.mark.torch
@@ -129,6 +132,21 @@ def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> Non
     assert "| 50% / 90% | - |" in table and "| ridi | 1 |" in table
 
 
+def test_length_by_walker_pairs_the_learned_and_weinbergs_length_per_person() -> None:
+    assert walker_of("oxiod/multi users/user2/4") == "oxiod user2"
+    assert walker_of("ridi/hang_bag_speed1[0.75:1.00]") == "ridi hang"
+    assert walker_of("advio/advio-01") is None and walker_of("oxiod/trolley/data2/1") is None
+    got = [
+        {"sequence": f"ridi/dan_{k}", "method": m, "ate": ate}
+        for k, (a, b) in enumerate([(1.0, 2.0), (3.0, 2.0)])
+        for m, ate in (("gt_direction", a), ("pdr_gt_direction", b), ("ionet", 9.0))
+    ] + [{"sequence": "advio/advio-01", "method": "gt_direction", "ate": 5.0}]
+    by = length_by_walker(got)
+    assert list(by) == ["ridi dan"] and by["ridi dan"]["ratio"] == 1.0
+    assert by["ridi dan"]["loses"] == ["ridi/dan_1"]
+    assert "| ridi dan | 2 | 2.00 | 2.00 | **1.00** | ridi/dan_1 |" in length_markdown(by)
+
+
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:
     from ionet.core.with_fixes import FixPlan
     from ionet.training.calibrate import load_held_out
@@ -140,6 +158,7 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     methods = {r["method"] for r in got}
     assert {"ionet_plain", "ionet_drift", "ionet_bias", "ionet_drift_bias"} <= methods
     assert {"ionet_nomotion", "pdr", "still", "gt_direction", "gt_length_drift_bias"} <= methods
+    assert "pdr_gt_direction" in methods
     ionet = [r for r in got if r["method"] == "ionet_plain"]
     assert all("rest_added_m" in r and r["still_min"] >= 0 for r in ionet)
     held = {r["sequence"].split("[")[0] for r in got}

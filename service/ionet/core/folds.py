@@ -47,13 +47,15 @@ def make_folds(recordings: list[Recording], k: int = FOLDS) -> dict[str, Any]:
     }
 
 
-def load_folds(path: Path | None = None) -> dict[str, Any]:
-    text = (
-        path.read_text()
-        if path
-        else resources.files("ionet.data").joinpath("folds.json").read_text()
-    )
-    return json.loads(text)
+BY_USER = "folds_by_user.json"  # one walker per fold (docs/crossval.md, length across users)
+
+
+def load_folds(path: Path | str | None = None) -> dict[str, Any]:
+    """The committed folds (`folds.json`), those by walker (BY_USER), or a file's."""
+    if path is None or str(path) == BY_USER:
+        name = "folds.json" if path is None else BY_USER
+        return json.loads(resources.files("ionet.data").joinpath(name).read_text())
+    return json.loads(Path(path).read_text())
 
 
 def _blocks(k: int, test: int, val: int, gap: float) -> dict[str, list[list[float]]]:

@@ -123,8 +123,9 @@ def score_fold(
         for variant in ADDONS:
             model = tracks[f"ionet_{variant}"]
             tracks[f"gt_length_{variant}"] = oracle(model, rec, "direction")
-        # The model's length along the true direction.
+        # The model's length along the true direction, and Weinberg's (PDR's steps).
         tracks["gt_direction"] = oracle(tracks["ionet_plain"], rec, "length")
+        tracks["pdr_gt_direction"] = oracle(tracks["pdr"], rec, "length")
         for method, traj in tracks.items():
             s = score(compare(traj, rec.gt))
             moved, minutes = still_drift(traj, rec.gt)
@@ -156,10 +157,13 @@ def _variant_track(
     return ionet_track(registry, rec)
 
 
-def run_fold(cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool) -> list[dict]:
-    """Train (unless a checkpoint is there), export and score one fold; rows also to disk."""
+def run_fold(
+    cfg: TrainConfig, data: Path, out: Path, fold: int, retrain: bool, folds: str | None = None
+) -> list[dict]:
+    """Train (unless a checkpoint is there), export and score one fold of `folds` (a file, or
+    the committed folds.json); rows also to disk."""
     _log_as(fold)
-    recs, table = _fold_split(data, fold)
+    recs, table = _fold_split(data, fold, folds)
     run = out / f"fold{fold}"
     t0 = time.monotonic()
     if retrain or not (run / CHECKPOINT).is_file():
@@ -184,18 +188,23 @@ def _log_as(fold: int) -> None:
     )
 
 
-def _fold_split(data: Path, fold: int) -> tuple[list[Recording], dict[str, Any]]:
+def _fold_split(data: Path, fold: int, folds: str | None) -> tuple[list[Recording], dict[str, Any]]:
     recs = find_recordings(data)
-    return recs, fold_table(load_folds(), fold, {r.name: r.duration for r in recs})
+    return recs, fold_table(load_folds(folds), fold, {r.name: r.duration for r in recs})
 
 
 def score_fixes_fold(
-    data: Path, out: Path, fold: int, chosen: dict[str, str], plan: FixPlan
+    data: Path,
+    out: Path,
+    fold: int,
+    chosen: dict[str, str],
+    plan: FixPlan,
+    folds: str | None = None,
 ) -> list[dict[str, Any]]:
     """One row per held-out segment of `fold` (its model exported by `run_fold`) with fixes
     drawn by `plan`, through the add-ons `chosen` per attachment (crossval_report.choose_addons)."""
     _log_as(fold)
-    recs, table = _fold_split(data, fold)
+    recs, table = _fold_split(data, fold, folds)
     registry = ModelRegistry.load(out / f"fold{fold}" / "models", precision="fp32")
     registry.drift_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][0])
     registry.bias_attachments = frozenset(a for a, v in chosen.items() if ADDONS[v][1])

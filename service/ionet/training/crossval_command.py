@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ionet.cli_errors import CommandError
-from ionet.core.folds import load_folds
+from ionet.core.folds import BY_USER, load_folds
 from ionet.core.readers import DEFAULT_DATA
 from ionet.training.command import add_shape_options
 from ionet.training.config import NETWORKS, TrainConfig
@@ -30,6 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="datasets root")
     p.add_argument("--out", type=Path, required=True, help="folder for fold runs and tables")
     p.add_argument("--folds", default="all", help="comma-separated fold numbers, or all")
+    p.add_argument(
+        "--fold-file",
+        help="the fold assignment: a JSON file like service/ionet/data/folds.json, or "
+        f"{BY_USER} for one walker per fold (default: folds.json, by whole recording)",
+    )
     p.add_argument("--jobs", type=int, default=2, help="folds trained side by side")
     p.add_argument("--retrain", action="store_true", help="train even where a fold has a model")
     p.add_argument(
@@ -76,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         choose_addons,
         fixes_markdown,
         fixes_summary,
+        length_by_walker,
+        length_markdown,
         markdown,
         plot,
         resolve,
@@ -86,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     if not args.data.is_dir():
         raise CommandError(f"no datasets at {args.data}; pass --data DIR (OxIOD, ADVIO, RIDI)")
-    k = int(load_folds()["k"])
+    k = int(load_folds(args.fold_file)["k"])
     folds = list(range(k)) if args.folds == "all" else [int(f) for f in args.folds.split(",")]
     cfg = TrainConfig(
         attachment=JOINT,
@@ -108,19 +115,24 @@ def run(args: argparse.Namespace) -> int:
     (args.out / "config.json").write_text(json.dumps(asdict(cfg), indent=1))
     ctx = mp.get_context("spawn")  # torch and onnxruntime threads do not survive fork
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-        futures = [pool.submit(run_fold, cfg, args.data, args.out, f, args.retrain) for f in folds]
+        futures = [
+            pool.submit(run_fold, cfg, args.data, args.out, f, args.retrain, args.fold_file)
+            for f in folds
+        ]
         rows = [r for fut in futures for r in fut.result()]
         choice = choose_addons(rows, load_split())
         plan = FixPlan(every_s=args.fixes_every, sigma_m=args.fix_sigma)
         chosen = choice["attachments"]
         futures = [
-            pool.submit(score_fixes_fold, args.data, args.out, f, chosen, plan) for f in folds
+            pool.submit(score_fixes_fold, args.data, args.out, f, chosen, plan, args.fold_file)
+            for f in folds
         ]
         fix_rows = [r for fut in futures for r in fut.result()]
     summary = {
         "addons": choice,
         "groups": summarise(resolve(rows, chosen)),
         "fixes": fixes_summary(fix_rows),
+        "length_by_walker": length_by_walker(rows),
     }
     calibrated = _calibrate(args.out, fix_rows, args.jobs)
     if args.write_uncertainty:
@@ -132,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
     table = (
         markdown(summary["groups"])
         + addons_markdown(choice)
+        + length_markdown(summary["length_by_walker"])
         + fixes_markdown(summary["fixes"], plan.every_s, plan.sigma_m)
         + calibration_markdown(calibrated)
     )

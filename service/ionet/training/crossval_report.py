@@ -180,6 +180,56 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return {g: summarise_group(groups[g]) for g in order}
 
 
+def walker_of(sequence: str) -> str | None:
+    """The person who walked a recording, where the datasets say (OxIOD's folders, RIDI's
+    name prefix); None for ADVIO's rig and the trolley, whose length no walker sets."""
+    parts = base_name(sequence).split("/")
+    if parts[0] == "oxiod" and parts[1] in ("multi users", "handheld"):
+        return f"oxiod {parts[2]}" if parts[1] == "multi users" else f"oxiod handheld {parts[2]}"
+    if parts[0] == "ridi":
+        return f"ridi {parts[1].split('_')[0]}"
+    return None
+
+
+def length_by_walker(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per walker: the mean ATE of the learned length along the true direction against
+    Weinberg's (PDR's steps) along it, and the segments where the learned one loses."""
+    ate: dict[str, dict[str, float]] = defaultdict(dict)
+    for r in rows:
+        if r["method"] in ("gt_direction", "pdr_gt_direction"):
+            ate[r["sequence"]][r["method"]] = r["ate"]
+    out: dict[str, dict[str, Any]] = {}
+    for seq in sorted(ate):
+        who = walker_of(seq)
+        if who is None or len(ate[seq]) < 2:
+            continue
+        d = out.setdefault(who, {"segments": [], "learned": [], "weinberg": []})
+        d["segments"].append(seq)
+        d["learned"].append(ate[seq]["gt_direction"])
+        d["weinberg"].append(ate[seq]["pdr_gt_direction"])
+    for d in out.values():
+        learned, weinberg = np.array(d["learned"]), np.array(d["weinberg"])
+        d["ratio"] = float(learned.mean() / weinberg.mean())
+        d["loses"] = [q for q, a, b in zip(d["segments"], learned, weinberg, strict=True) if a > b]
+    return out
+
+
+def length_markdown(by: dict[str, dict[str, Any]]) -> str:
+    lines = [
+        "\nLength by walker: ATE [m] with the true direction and each method's own length "
+        "(learned: the network's; Weinberg: PDR's steps)\n",
+        "| walker | segments | learned | Weinberg | learned / Weinberg | where learned loses |",
+        "|---|---|---|---|---|---|",
+    ]
+    for who, d in by.items():
+        loses = ", ".join(d["loses"]) or "-"
+        lines.append(
+            f"| {who} | {len(d['segments'])} | {np.mean(d['learned']):.2f} | "
+            f"{np.mean(d['weinberg']):.2f} | **{d['ratio']:.2f}** | {loses} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 FIX_ATES = ("filter", "smoothed", "pdr_filter", "reset")
 
 
