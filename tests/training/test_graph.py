@@ -11,7 +11,13 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from ionet.core.features import FeatureSpec, gravity_align, gyro_dpsi, model_input  # noqa: E402
+from ionet.core.features import (  # noqa: E402
+    REST_FLOOR_MPS,
+    FeatureSpec,
+    gravity_align,
+    gyro_dpsi,
+    model_input,
+)
 from ionet.core.registry import ModelRegistry  # noqa: E402
 from ionet.training.export import export_odometry, parity  # noqa: E402
 from ionet.training.export_command import export_run  # noqa: E402
@@ -112,6 +118,10 @@ def test_exported_stride_model_serves_like_torch_and_is_batch_invariant(
     out = tmp_path / "models"
     out.mkdir()
     entry, _ = export_run(run, "m", out)
+    # The export writes the floor under the length (docs/motion.md); an untrained network's
+    # lengths all lie under it, so it is lifted here to compare them with torch's.
+    assert entry["input"]["rest_floor_mps"] == REST_FLOOR_MPS
+    entry["input"]["rest_floor_mps"] = 0.0
     manifest = {
         "defaults": {"handheld": "m"},
         "fallback": "m",
