@@ -54,6 +54,10 @@ class Settings(BaseSettings):
     # Device time [s] of pushed samples one device may have waiting (a backlog after a dead
     # spot, whatever its batches); beyond it a push gets 503 with a Retry-After.
     ingest_queue_s: float = Field(default=600.0, gt=0.0)
+    # Poses a second the pose logs give all their readers together (GET pages and watchers'
+    # first fills, a watched pose counting 4): reads wait for their turn, so that they take a
+    # bounded share of the event loop. An hour's log (36,000) takes one reader 0.9 s. 0: no pace.
+    log_read_rate: float = Field(default=40_000.0, ge=0.0)
     # Largest WebSocket message [bytes]; larger ones close the stream with 1009.
     max_frame_bytes: int = Field(default=1 << 20, ge=1024)
     # Largest JSON text message [bytes] (at most max_frame_bytes): parsing JSON samples costs

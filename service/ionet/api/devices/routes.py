@@ -15,6 +15,7 @@ from fastapi import APIRouter, Depends, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import Response
 
 from ionet.api.auth import Scope, authorized, require
+from ionet.api.devices.pace import WATCH_COST, ReadPace
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
@@ -25,7 +26,8 @@ from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})
-# Poses per GET by default, and at most: a page is built in one go (~2.3 ms per 1000).
+# Poses per GET by default, and at most: a page is built in one go (~2.3 ms per 1000), at
+# the pace of every log read (devices/pace.py).
 PAGE, MAX_PAGE = 1000, 2000
 WATCH_PAGE = 200  # poses a watcher's first fill takes from the log at a time
 # A watcher's first fill yields the loop after this many sends: 30 watchers filling at once
@@ -66,13 +68,13 @@ async def poses(request: Request, device_id: str) -> Response:
     log = service.devices.logs.get(device_id)
     if log is None:
         raise ApiError(Code.UNKNOWN_DEVICE, f"no session of device {device_id!r} is known")
-    async with service.devices.reads:
-        span = log.span(since, limit)
-        more = span.stop < len(log)
-        head = {"device_id": device_id, "session": log.session, "evicted": log.evicted,
-                "next": log.columns[0][span.stop - 1] if more else None}  # fmt: skip
-        body = json.dumps(head)[:-1] + f', "poses": {log.json_of(span)}}}'
-        await asyncio.sleep(0)  # the gate held for this loop turn: one page per turn
+    await service.devices.pace.take(len(log.span(since, limit)))
+    # Taken again after the wait: the log may have grown, or been trimmed, meanwhile.
+    span = log.span(since, limit)
+    more = span.stop < len(log)
+    head = {"device_id": device_id, "session": log.session, "evicted": log.evicted,
+            "next": log.columns[0][span.stop - 1] if more else None}  # fmt: skip
+    body = json.dumps(head)[:-1] + f', "poses": {log.json_of(span)}}}'
     return Response(body, media_type="application/json")
 
 
@@ -82,17 +84,16 @@ async def _send(
     log: PoseLog | None,
     since: float | None,
     until: float | None,
-    reads: asyncio.Semaphore,
+    pace: ReadPace,
 ) -> None:
     watching = await outbox.get()
     assert isinstance(watching, str)
     await ws.send_text(watching)
     more, after = log is not None, since
-    while log is not None and more:  # the log first, as fast as the socket takes it
-        async with reads:
-            page, more = log.page(after, WATCH_PAGE, until)
-            texts = [pose_text(p) for p in page]
-            await asyncio.sleep(0)  # one page built per loop turn, over every reader
+    while log is not None and more:  # the log first, at the pace and as the socket takes it
+        await pace.take(WATCH_COST * len(log.span(after, WATCH_PAGE, until)))
+        page, more = log.page(after, WATCH_PAGE, until)
+        texts = [pose_text(p) for p in page]
         for k, text in enumerate(texts, 1):
             await ws.send_text(text)
             if k % SENDS_PER_TURN == 0:
@@ -122,7 +123,7 @@ async def watch(ws: WebSocket) -> None:
     except ApiError as err:
         return await refuse(ws, service.metrics, err)
     outbox, log, until = service.devices.watch(device)
-    sender = asyncio.create_task(_send(ws, outbox, log, since, until, service.devices.reads))
+    sender = asyncio.create_task(_send(ws, outbox, log, since, until, service.devices.pace))
     try:
         with contextlib.suppress(WebSocketDisconnect, OSError):
             while (await ws.receive())["type"] != "websocket.disconnect":

@@ -7,13 +7,13 @@ of poses) and so is the number of devices remembered; what falls off is counted.
 
 from __future__ import annotations
 
-import asyncio
 import json
 import time
 from array import array
 from bisect import bisect_right
 from collections import OrderedDict
 
+from ionet.api.devices.pace import ReadPace
 from ionet.api.errors import ApiError
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.session import Session
@@ -120,12 +120,12 @@ class PoseLog:
 
 
 class DevicePoses:
-    def __init__(self) -> None:
+    def __init__(self, pace: ReadPace) -> None:
         self.logs: OrderedDict[str, PoseLog] = OrderedDict()
         self.watchers: dict[str, set[Outbox]] = {}
-        # One page of the logs is built at a time, and the gate is held for a loop turn: 30
-        # readers of an hour's log take turns with the streams, page by page.
-        self.reads = asyncio.Semaphore(1)
+        # Every read of the logs (pages, watchers' first fills) at one pace: 30 readers of an
+        # hour's log take a bounded share of the loop between them, whatever they ask for.
+        self.pace = pace
 
     def attach(self, session: Session) -> None:
         """Make `session` its device's current one; its poses are logged and sent to watchers."""
