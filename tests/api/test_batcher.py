@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from collections.abc import Iterator
 
@@ -11,6 +12,7 @@ import pytest
 
 from ionet.api.batching import Batcher
 from ionet.api.metrics import Metrics
+from ionet.api.sessions.fairness import RealTime
 
 
 class SumModel:
@@ -175,3 +177,58 @@ def test_windows_of_a_closed_session_are_skipped_and_counted(metrics: Metrics) -
         b.stop()
     assert [i for batch in slow.batches for i in batch] == [0.0, 7.0]
     assert metrics.windows_abandoned.labels(model="slow")._value.get() == 6
+
+
+class GatedModel(SumModel):
+    """Holds its first batch until `release` is set, so that windows queue behind it."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.entered, self.release = threading.Event(), threading.Event()
+
+    def predict(self, windows: np.ndarray) -> np.ndarray:
+        self.entered.set()
+        self.release.wait(10)
+        return super().predict(windows)
+
+
+def test_live_windows_go_ahead_of_a_backlog_and_fill_its_batches(metrics: Metrics) -> None:
+    gated = GatedModel("gated")
+    b = Batcher([gated], max_batch=4, deadline_s=0.0, metrics=metrics)
+    b.start()
+
+    async def go() -> None:
+        first = b.submit("gated", window(0))
+        await asyncio.to_thread(gated.entered.wait, 10)  # the thread is busy with it
+        backlog = [b.submit("gated", window(i), live=False) for i in range(1, 7)]
+        live = [b.submit("gated", window(i)) for i in (7, 8)]
+        gated.release.set()
+        await asyncio.gather(first, *backlog, *live)
+
+    try:
+        asyncio.run(go())
+    finally:
+        b.stop()
+    assert gated.batches == [[0.0], [7.0, 8.0, 1.0, 2.0], [3.0, 4.0, 5.0, 6.0]]
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_windows_beyond_real_time_since_the_stream_opened_are_backlog() -> None:
+    clock = Clock()
+    rt = RealTime(slack=20, clock=clock)
+    assert not rt.keeps_up(1)  # a newcomer's first frame: as old as the stream, no older
+    clock.now += 2.0  # 20 windows' worth of real time
+    assert not rt.keeps_up(41)  # a big frame's burst is backlog, and spends nothing ...
+    assert rt.keeps_up(20)  # ... so the stream is live again at once
+    assert not rt.keeps_up(1)
+    clock.now += 0.125  # 1.25 windows' worth (a binary fraction: no rounding below 1)
+    assert rt.keeps_up(1)
+    clock.now += 60.0  # idle: no more than the slack saved up
+    assert rt.keeps_up(20) and not rt.keeps_up(1)

@@ -30,6 +30,9 @@ class Batcher:
         for worker in self.workers.values():
             worker.stop()
 
-    def submit(self, model: str, window: np.ndarray) -> asyncio.Future[np.ndarray]:
-        """Queue one window for the model named `model`; resolves to its output [2]."""
-        return self.workers[model].submit(window)
+    def submit(
+        self, model: str, window: np.ndarray, live: bool = True
+    ) -> asyncio.Future[np.ndarray]:
+        """Queue one window for the model named `model` (behind the live ones unless `live`);
+        resolves to its output [2]."""
+        return self.workers[model].submit(window, live)

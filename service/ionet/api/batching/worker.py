@@ -3,6 +3,12 @@
 A batch closes when `max_batch` windows are queued or `deadline_s` after its *first* window
 was queued, whichever comes first. The deadline counts from that window's arrival, not from
 when the thread got to it: windows that queued up while a batch was running go at once.
+
+Windows of streams keeping up with real time (`live`) go first; the rest (a backlog: a
+big first frame, a resume resending seconds, a push after a dead spot) fill each batch's
+remaining places. So a burst of 60 newcomers' 40 windows each never queues ahead of a
+real-time device's one, and those of a client that left meanwhile are still queued when its
+session cancels them.
 """
 
 from __future__ import annotations
@@ -61,7 +67,8 @@ class ModelWorker:
         self.max_batch = max_batch
         self.deadline_s = deadline_s
         self.metrics = metrics
-        self._items: deque[_Item] = deque()
+        self._items: deque[_Item] = deque()  # live windows
+        self._backlog: deque[_Item] = deque()
         self._cond = threading.Condition()
         self._stopping = False
         self._thread = threading.Thread(
@@ -78,39 +85,47 @@ class ModelWorker:
             self._cond.notify()
         self._thread.join()
 
-    def submit(self, window: np.ndarray) -> asyncio.Future[np.ndarray]:
-        """Queue one window [200, 6]; the future resolves to its model output [2]."""
+    def submit(self, window: np.ndarray, live: bool = True) -> asyncio.Future[np.ndarray]:
+        """Queue one window [200, 6], ahead of the backlog if `live`; the future resolves to
+        its model output [2]."""
         loop = asyncio.get_running_loop()
         future: asyncio.Future[np.ndarray] = loop.create_future()
         with self._cond:
             if self._stopping:
                 raise RuntimeError(f"model {self.model.name} is shutting down")
-            self._items.append(_Item(window, future, loop, time.monotonic()))
+            (self._items if live else self._backlog).append(
+                _Item(window, future, loop, time.monotonic())
+            )
             # The thread only needs waking to start a deadline or to close a full batch.
-            if len(self._items) == 1 or len(self._items) >= self.max_batch:
+            queued = len(self._items) + len(self._backlog)
+            if queued == 1 or queued >= self.max_batch:
                 self._cond.notify()
         return future
 
     def _next_batch(self) -> list[_Item] | None:
         with self._cond:
             while True:
-                if not self._items:
+                queued = len(self._items) + len(self._backlog)
+                if not queued:
                     if self._stopping:
                         return None
                     self._cond.wait()
                     continue
-                wait = self._items[0].queued + self.deadline_s - time.monotonic()
-                if len(self._items) >= self.max_batch or wait <= 0 or self._stopping:
+                first = min(q[0].queued for q in (self._items, self._backlog) if q)
+                wait = first + self.deadline_s - time.monotonic()
+                if queued >= self.max_batch or wait <= 0 or self._stopping:
                     n = min(len(self._items), self.max_batch)
                     batch = [self._items.popleft() for _ in range(n)]
+                    n += (more := min(len(self._backlog), self.max_batch - n))
+                    batch += [self._backlog.popleft() for _ in range(more)]
                     # A closed session cancelled its futures: nobody waits for those windows.
-                    live = [item for item in batch if not item.future.cancelled()]
-                    if len(live) < n:
+                    wanted = [item for item in batch if not item.future.cancelled()]
+                    if len(wanted) < n:
                         self.metrics.windows_abandoned.labels(model=self.model.name).inc(
-                            n - len(live)
+                            n - len(wanted)
                         )
-                    if live:
-                        return live
+                    if wanted:
+                        return wanted
                     continue
                 self._cond.wait(wait)
 

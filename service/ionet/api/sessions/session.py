@@ -31,7 +31,7 @@ from ionet.api.errors import ApiError, Code, draining
 from ionet.api.errors_ws import error_frame
 from ionet.api.metrics import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter, Write
-from ionet.api.sessions.fairness import WindowBucket
+from ionet.api.sessions.fairness import RealTime, WindowBucket
 from ionet.api.sessions.outbox import Close, Outbox, pose_dict
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.filter import Fix
@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 SETTLE_TIMEOUT_S = 10.0
 # Samples of a frame pushed through the tracker at a time (20 strides at 100 Hz).
 SLICE = 200
+# Windows a stream may run ahead of real time and still count as live (2 s: a phone's frames
+# bunched by the network), ahead of backlogs in the batcher.
+LIVE_SLACK = 20
 STATE_VERSION = 1
 
 
@@ -92,6 +95,7 @@ class Session:
         self.outbox = Outbox(send_queue)
         self.max_inflight = max_inflight
         self.bucket = bucket or WindowBucket(0.0, 1)  # no limit unless given one
+        self._real_time = RealTime(LIVE_SLACK)
         self.tracker: Tracker | None = None
         self.next_seq: int | None = None
         self._pending: asyncio.Queue[_Pending] = asyncio.Queue()
@@ -253,7 +257,8 @@ class Session:
                 self.metrics.windows_abandoned.labels(model=job.model).inc()
             return
         stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
-        futures = [self.batcher.submit(j.model, j.window) for j in jobs]
+        live = self._real_time.keeps_up(len(jobs))
+        futures = [self.batcher.submit(j.model, j.window, live) for j in jobs]
         self._pending.put_nowait(_Pending(jobs, futures, stamp))
         self._inflight += len(jobs)
         if self._inflight >= self.max_inflight:
