@@ -11,6 +11,7 @@ import logging
 from typing import Any
 
 from ionet.api.batching import Batcher
+from ionet.api.devices.pace import ReadPace
 from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.metrics import Metrics
@@ -21,6 +22,7 @@ from ionet.api.sessions.pose_log import DevicePoses
 from ionet.api.sessions.session import Session
 from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
+from ionet.api.stream.openings import Openings
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import Drops
 from ionet.core.windows import RATE_HZ, STRIDE
@@ -43,7 +45,8 @@ class Service:
         self.ready = False
         self.failure: str | None = None  # why loading failed: the process is then unhealthy
         self.sessions: dict[str, Session] = {}
-        self.devices = DevicePoses()  # each device's latest poses, for GET and watchers
+        # Each device's latest poses, for GET and watchers, read at one pace.
+        self.devices = DevicePoses(ReadPace(settings.log_read_rate))
         # Attachment -> model name, as announced in `ready` and REST responses.
         self.models: list[dict[str, str]] = []
         self.store: StateStore = open_store(settings.state_url, settings.state_ttl_s)
@@ -52,6 +55,7 @@ class Service:
         self.capacity = settings.capacity  # streams admitted at once
         self.metrics.capacity.set(self.capacity)
         self.rest = RestPool(settings)  # processes of their own; started beside `load`
+        self.openings = Openings()  # streams between their handshake and first frame
 
     def load(self) -> None:
         """Load and warm every model, start the batcher; blocking, so run it off the loop."""

@@ -6,6 +6,7 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections.abc import Callable
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from starlette.types import Message
@@ -110,8 +111,11 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
         await session.finish()
 
 
-async def _receive(ws: WebSocket, session: Session, service: Service) -> bool:
-    """Handle frames until the client leaves (False) or the session closes (True).
+async def _receive(
+    ws: WebSocket, session: Session, service: Service, opened: Callable[[], None]
+) -> bool:
+    """Handle frames until the client leaves (False) or the session closes (True); the
+    stream's place among those opening is given back (`opened`) after its first frame.
 
     A reader task stays one frame ahead of the handler, so a departure is seen while a frame
     is still being handled (throttled, or waiting for room): the session stops work for it
@@ -137,6 +141,7 @@ async def _receive(ws: WebSocket, session: Session, service: Service) -> bool:
                 await _handle(session, service, message)
             except ApiError as err:  # only `overloaded`: the client does not read its errors
                 session.fail(err)
+            opened()
         return True
     finally:
         reader.cancel()
@@ -152,6 +157,14 @@ async def _close_when_idle(session: Session, idle_s: float) -> None:
 @router.websocket("/v1/stream")
 async def stream(ws: WebSocket) -> None:
     service: Service = ws.app.state.service
+    opened = await service.openings.enter()  # before the handshake is answered
+    try:
+        await _stream(ws, service, opened)
+    finally:
+        opened()
+
+
+async def _stream(ws: WebSocket, service: Service, opened: Callable[[], None]) -> None:
     metrics = service.metrics
     await ws.accept()
     device_id = ws.query_params.get("device_id", "")
@@ -169,7 +182,7 @@ async def stream(ws: WebSocket) -> None:
     idle_s = service.settings.idle_timeout_s
     watchdog = asyncio.create_task(_close_when_idle(session, idle_s)) if idle_s else None
     try:
-        if await _receive(ws, session, service):
+        if await _receive(ws, session, service, opened):
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(asyncio.shield(sender), FLUSH_TIMEOUT_S)
     finally:
