@@ -173,7 +173,11 @@ def fill_log(base: str) -> None:
 
 def read_poses(base: str) -> int:
     with RestClient(base) as rest:
-        return len(rest.device_poses(LOG_DEVICE)["poses"])
+        return read_with(rest)
+
+
+def read_with(rest: RestClient) -> int:
+    return len(rest.device_poses(LOG_DEVICE)["poses"])
 
 
 def watch_all(base: str, count: int) -> int:
@@ -261,8 +265,11 @@ def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> No
     """Run one scenario's neighbour; what it measured goes into `extra`."""
     base = server.base
     if name == "poses":
-        with ThreadPoolExecutor(30) as pool:
-            extra["poses_read"] = sum(pool.map(lambda _: read_poses(base), range(30)))
+        readers = extra.pop("readers")
+        with ThreadPoolExecutor(30) as pool, contextlib.ExitStack() as stack:
+            for rest in readers:
+                stack.enter_context(rest)
+            extra["poses_read"] = sum(pool.map(read_with, readers))
     elif name == "watchers":
         count = read_poses(base)
         with ThreadPoolExecutor(30) as pool:
@@ -331,7 +338,11 @@ def markdown(rows: list[dict]) -> str:
 def run_scenario(
     name: str, server: Server, redis: Redis, base: argparse.Namespace, npz: Path, n: int
 ) -> dict:
-    extra: dict = {"body": push_body(20.0)} if name == "push" else {}  # built beforehand
+    # Built beforehand: the neighbour's own CPU is not the server's load (an HTTP client
+    # loads its CA bundle, ~40 ms of CPU: 30 of them at once took a core for a second).
+    extra: dict = {"body": push_body(20.0)} if name == "push" else {}
+    if name == "poses":
+        extra["readers"] = [RestClient(server.base) for _ in range(30)]
     # After the ramp and warm-up of run_step (3 s + N / 40, then --warmup), + 2 s.
     start = 3.0 + DEVICES / 40 + base.warmup + 2.0
     timer = threading.Timer(start, neighbour, (name, server, redis, extra))
