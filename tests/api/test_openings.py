@@ -1,11 +1,11 @@
-"""Streams being opened at once are bounded (api/stream/openings.py): a place is given back
+"""Streams being opened at once are bounded (api/sessions/openings.py): a place is given back
 after the first frame, or after its hold at the latest."""
 
 from __future__ import annotations
 
 import asyncio
 
-from ionet.api.stream.openings import Openings
+from ionet.api.sessions.openings import Openings
 
 
 async def turns(n: int = 5) -> None:

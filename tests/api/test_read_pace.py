@@ -1,4 +1,4 @@
-"""One pace for every read of the pose logs (api/devices/pace.py): readers get every pose,
+"""One pace for every read of the pose logs (api/sessions/read_pace.py): readers get every pose,
 later."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, serve, stream, walk
-from ionet.api.devices.pace import BURST_POSES, WATCH_COST, ReadPace
+from ionet.api.sessions.read_pace import BURST_POSES, WATCH_COST, ReadPace
 from ionet_client import RestClient
 
 RATE = 2000.0  # poses a second, all readers together: a test's few hundred take seconds

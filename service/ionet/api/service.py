@@ -11,18 +11,18 @@ import logging
 from typing import Any
 
 from ionet.api.batching import Batcher
-from ionet.api.devices.pace import ReadPace
 from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.metrics import Metrics
 from ionet.api.rest.pool import RestPool
 from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.fairness import WindowBucket
+from ionet.api.sessions.openings import Openings
 from ionet.api.sessions.pose_log import DevicePoses
+from ionet.api.sessions.read_pace import ReadPace
 from ionet.api.sessions.session import Session
 from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
-from ionet.api.stream.openings import Openings
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import Drops
 from ionet.core.windows import RATE_HZ, STRIDE

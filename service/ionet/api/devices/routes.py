@@ -15,19 +15,19 @@ from fastapi import APIRouter, Depends, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import Response
 
 from ionet.api.auth import Scope, authorized, require
-from ionet.api.devices.pace import WATCH_COST, ReadPace
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox, pose_text
 from ionet.api.sessions.pose_log import PoseLog
+from ionet.api.sessions.read_pace import WATCH_COST, ReadPace
 from ionet.api.wire.protocol import DEVICE_ID
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})
 # Poses per GET by default, and at most: a page is built in one go (~2.3 ms per 1000), at
-# the pace of every log read (devices/pace.py).
+# the pace of every log read (sessions/read_pace.py).
 PAGE, MAX_PAGE = 1000, 2000
 WATCH_PAGE = 200  # poses a watcher's first fill takes from the log at a time
 # A watcher's first fill yields the loop after this many sends: 30 watchers filling at once

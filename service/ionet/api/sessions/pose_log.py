@@ -13,9 +13,9 @@ from array import array
 from bisect import bisect_right
 from collections import OrderedDict
 
-from ionet.api.devices.pace import ReadPace
 from ionet.api.errors import ApiError
 from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.sessions.read_pace import ReadPace
 from ionet.api.sessions.session import Session
 from ionet.core.tracker import Pose
 
