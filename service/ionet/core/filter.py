@@ -25,6 +25,7 @@ cost would be the whole cost (the stream path runs it for every device ten times
 from __future__ import annotations
 
 import math
+from collections import defaultdict
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -47,6 +48,13 @@ class StrideNoise:
     bias0: float = 0.002
     bias_walk: float = 1e-5
     scale0: float = 0.0
+
+
+def stride_noise_of(manifest: dict[str, Any]) -> defaultdict[str, StrideNoise]:
+    """Each attachment's stride noise from a manifest's `uncertainty` block (the defaults for
+    an attachment it does not name)."""
+    noise = (manifest.get("uncertainty") or {}).get("attachments", {})
+    return defaultdict(StrideNoise, {a: StrideNoise(**v) for a, v in noise.items()})
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from ionet.core.bias import GyroBiasParams
 from ionet.core.classifier_features import FEATURE_NAMES, window_features
 from ionet.core.drift import DriftParams
 from ionet.core.features import FeatureSpec, decode, model_input
-from ionet.core.filter import StrideNoise
+from ionet.core.filter import StrideNoise, stride_noise_of
 from ionet.core.motion import MotionParams
 from ionet.core.recording import GRAVITY
 
@@ -248,9 +248,7 @@ class ModelRegistry:
         self.bias_params = GyroBiasParams(**bias.get("params", {}))
         self.bias_attachments: frozenset[str] = frozenset(bias.get("attachments", ()))
         # Each attachment's stride noise (core.filter), calibrated in cross-validation.
-        noise = (manifest.get("uncertainty") or {}).get("attachments", {})
-        self.stride_noise: defaultdict[str, StrideNoise] = defaultdict(StrideNoise)
-        self.stride_noise.update({a: StrideNoise(**v) for a, v in noise.items()})
+        self.stride_noise: defaultdict[str, StrideNoise] = stride_noise_of(manifest)
         # The motion detector (core.motion): on unless the manifest's `motion` is null.
         motion = manifest.get("motion", {})
         self.motion_params = None if motion is None else MotionParams(**motion.get("params", {}))

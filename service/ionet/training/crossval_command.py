@@ -6,7 +6,6 @@ import argparse
 import json
 import logging
 import multiprocessing as mp
-from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -157,15 +156,14 @@ def run(args: argparse.Namespace) -> int:
 def _calibrate(out: Path, fix_rows: list[dict[str, Any]], jobs: int) -> dict[str, Any]:
     """The stride noise per attachment calibrated on the held-out tracks the fixes pass saved,
     starting from the shipped manifest's."""
-    from ionet.core.filter import StrideNoise
+    from ionet.core.filter import stride_noise_of
     from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
     from ionet.core.split import load_split
     from ionet.training.calibrate import calibrate, load_held_out
     from ionet.training.crossval_report import base_name, choice_group
 
     shipped = json.loads((DEFAULT_MODELS_DIR / MANIFEST).read_text())
-    noise = (shipped.get("uncertainty") or {}).get("attachments", {})
-    current = defaultdict(StrideNoise, {a: StrideNoise(**v) for a, v in noise.items()})
+    current = stride_noise_of(shipped)
     groups = {r["sequence"]: choice_group(r["attachment"]) for r in fix_rows}
     segments = load_held_out(out, groups, load_split(), base_name)
     return calibrate(segments, current, jobs)
