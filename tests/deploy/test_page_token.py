@@ -26,12 +26,15 @@ LOG = "document.getElementById('log').innerText"
 
 
 async def click_start(dt: DevTools, source: str) -> None:
-    await dt.js(f"{{ const s = document.getElementById('source'); s.value = '{source}';"
-                "s.dispatchEvent(new Event('change'));"
-                "document.getElementById('start').click(); }")  # fmt: skip
+    # A click on a disabled Start does nothing, and the waits after it would only time out.
+    # For a CSV or a watch, Start sets `state.running` before the click returns.
+    started = await dt.js(f"{{ const s = document.getElementById('source'); s.value = '{source}';"
+                          "s.dispatchEvent(new Event('change'));"
+                          "document.getElementById('start').click(); state.running }")  # fmt: skip
+    assert started, f"Start did nothing for {source}: {await dt.js(LOG)}"
 
 
-async def drive(devtools: str, base: str, tok: str, csv: Path) -> dict:
+async def drive(devtools: str, base: str, tok: str, csv: Path, n_rows: int) -> dict:
     from websockets.asyncio.client import connect
 
     async with connect(devtools, max_size=None, proxy=None) as ws:
@@ -48,7 +51,9 @@ async def drive(devtools: str, base: str, tok: str, csv: Path) -> dict:
         doc = await dt.call("DOM.getDocument")
         node = await dt.call("DOM.querySelector", nodeId=doc["root"]["nodeId"], selector="#file")
         await dt.call("DOM.setFileInputFiles", files=[str(csv)], nodeId=node["nodeId"])
-        await dt.wait_for("!document.getElementById('start').disabled", 10)
+        # The page reads the file after this returns; until then Start is enabled for the
+        # default source (the phone) and disabled once the source is the CSV.
+        await dt.wait_for(f"state.samples?.length === {n_rows}", 10, LOG)
 
         await click_start(dt, "csv")
         # Deadlines against a hang, not timings: a loaded 2-core box once needed over 30 s.
@@ -78,7 +83,7 @@ def test_page_passes_the_token_of_its_url_to_stream_and_watch(tmp_path: Path) ->
     tok = issue(SECRET, DEVICE, 600, [Scope.STREAM, Scope.WATCH])
     env = {"IONET_AUTH_SECRET": SECRET, "IONET_LOG_LEVEL": "info"}
     with ionet_server(tmp_path, env) as base, chromium(tmp_path) as devtools:
-        got = asyncio.run(drive(devtools, base, tok, csv))
+        got = asyncio.run(drive(devtools, base, tok, csv, len(rows)))
     log = got["log"]
     assert (got["device"], got["token"]) == (DEVICE, tok)
     assert got["streamed"]["status"].startswith("closed (1000"), log
