@@ -90,9 +90,10 @@ def test_no_real_walking_stride_is_taken_as_still(data_root: Path) -> None:
             ends = np.arange(10, len(seg.t), 10)
             moving = np.ones(len(ends), dtype=bool)
             for k, e in enumerate(ends):
-                moving[k] = det.update(seg.imu[max(e - 29, 0) : e + 1], 10)
-                moving[k - det.settled : k] = False  # the strides a stop takes back
-                n_back += det.settled
+                moving[k] = det.update(seg.imu[max(e - 99, 0) : e + 1], 10)
+                back = det.settled // 10  # the whole strides a stop takes back
+                moving[k - back : k] = False
+                n_back += back
             p0, ok0 = positions_at(seg.gt, seg.t[np.maximum(ends - 50, 0)])
             p1, ok1 = positions_at(seg.gt, seg.t[ends])
             speed = np.linalg.norm(p1 - p0, axis=1) / 0.5
@@ -111,10 +112,10 @@ def test_a_stop_takes_back_the_strides_its_tests_found_quiet() -> None:
     det = MotionDetector()
     det.restart()
     for e in range(10, len(x), 10):
-        moving = det.update(x[max(e - 29, 0) : e + 1], 10)
+        moving = det.update(x[max(e - 99, 0) : e + 1], 10)
         if e > len(walk.imu) and not moving:  # the walk itself pauses too: its rest first
             break
-    assert e > len(walk.imu) and 1 <= det.settled <= det.params.max_settle(10)
-    first = e - 10 * (det.settled + 1) + 1  # the first sample of the first stride taken back
-    assert first >= len(walk.imu)  # no walking sample in it
-    assert det.update(x[e - 19 : e + 11], 10) is False and det.settled == 0  # once per stop
+    assert e > len(walk.imu) and 10 <= det.settled <= 10 * det.params.max_settle(10)
+    first = e - 9 - det.settled  # the first sample taken back
+    assert len(walk.imu) <= first <= len(walk.imu) + 2  # the rest's start, give or take
+    assert det.update(x[e - 89 : e + 11], 10) is False and det.settled == 0  # once per stop

@@ -336,11 +336,15 @@ def test_a_stop_takes_back_the_length_of_the_strides_its_tests_found_quiet(
     jobs = tracker.push(t, x)
     poses = tracker.complete(jobs, run_jobs(registry, jobs))
     k = next(i for i, j in enumerate(jobs) if j.settled and j.t > 15.0)
-    n = jobs[k].settled
-    assert not poses[k].moving and all(p.moving for p in poses[k - n : k])
-    back = poses[k - n - 1]
-    assert (poses[k].x, poses[k].y, poses[k].psi) == (back.x, back.y, back.psi)
+    n, part = divmod(jobs[k].settled, 10)  # whole strides, and samples of the one before
+    assert n >= 1 and not poses[k].moving and all(p.moving for p in poses[k - n : k])
+    begun, end = poses[k - n - 2], poses[k - n - 1]  # the stride the rest began in
+    w = part / 10
+    want = (end.x - w * (end.x - begun.x), end.y - w * (end.y - begun.y))
+    assert np.allclose((poses[k].x, poses[k].y), want, rtol=0, atol=1e-12)
     assert np.hypot(poses[k - 1].x - poses[k].x, poses[k - 1].y - poses[k].y) > 0.01
+    # The rest began at sample `cut`: what the strides over it walked is all taken back.
+    assert abs(poses[k].t - 0.1 * (n + 1) - part / 100 - 15.0) < 0.03
 
 
 def test_after_a_rest_the_model_sees_the_walk_of_before_unless_the_phone_was_put_down(
@@ -360,8 +364,10 @@ def test_after_a_rest_the_model_sees_the_walk_of_before_unless_the_phone_was_put
             assert all(np.array_equal(a, b) for a, b in zip(seen, raw, strict=True))
             continue
         assert np.array_equal(seen[0][-10:], raw[0][-10:])  # the new stride's own samples
-        walked = [x[g - 190 : g].astype(np.float32) for g in range(cut, cut + 41)]
-        assert any(np.array_equal(seen[0][:-10], w) for w in walked)  # the walk before the stop
+        # The walk before the stop: at least MIN_GAIT of its last rows (the stop's window held
+        # 200, less its quiet ones).
+        walked = [x[g - 150 : g].astype(np.float32) for g in range(cut - 40, cut + 41)]
+        assert any(np.array_equal(seen[0][-160:-10], w) for w in walked)
 
 
 def test_the_gait_after_a_rest_resumes_mid_set_off(

@@ -47,9 +47,9 @@ class GaitSplice:
 
     def stopped(self, win: np.ndarray, own: int, settled: int) -> None:
         """A stop was just seen in window `win` [window, 6], whose last `own` rows are its
-        segment's; the detector's last `settled` + 1 strides of it were quiet."""
+        segment's; its last stride and the detector's `settled` samples before it were quiet."""
         win = self._spliced(win)
-        end = self.window - (settled + 1) * self.stride
+        end = self.window - settled - self.stride
         start = self.window - min(own, self.window)
         self.gait = win[start:end].copy() if end - start >= MIN_GAIT else None
         self.resumed = 0

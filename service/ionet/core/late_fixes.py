@@ -21,7 +21,7 @@ SNAPSHOT_EVERY = 10  # strides between kept filter states
 
 @dataclass(frozen=True)
 class StrideInput:
-    """What one stride fed the filter: its time, the strides a stop took back at it, its
+    """What one stride fed the filter: its time, the samples a stop took back at it, its
     attachment and motion, the model's (dl, dpsi), and the fixes applied after it."""
 
     t: float

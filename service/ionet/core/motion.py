@@ -22,7 +22,10 @@ ground truth were held still; docs/motion.md).
 
 While still the tracker holds the position and the heading (no length, no turn), keeps the
 attachment from before the stop, and takes the gyro's bias from those strides (core.bias).
-The state is two numbers, advanced window by window in stream order, so any chunking of the
+When a stop is seen, the samples before it that were quiet all along (the longest tail of the
+last `lookback` samples that passes the quiet test) were still too: the tracker takes
+back what the strides over them walked, a share of the stride the stop began in included.
+The state is a few numbers, advanced window by window in stream order, so any chunking of the
 samples gives the same states as one batch.
 """
 
@@ -46,15 +49,32 @@ class MotionParams:
     hush_span: int = 15  # grid samples of the hushed and loud tests
     acc_hush: float = 0.05  # m/s^2: under it (and gyro_hush) still at once
     gyro_hush: float = 0.03  # rad/s
+    lookback: int = 100  # grid samples a stop searches back for the start of its quiet
 
     def max_settle(self, stride: int) -> int:
-        """The most strides a stop can take back (see MotionDetector.settled)."""
-        return (max(self.span, self.hush_span) + (self.enter - 1) * stride) // stride - 1
+        """The most whole strides a stop can take back (see MotionDetector.settled)."""
+        return (self.lookback - stride) // stride
 
     def quiet(self, recent: np.ndarray) -> bool:
         """The quiet test: grid samples [n, 6] with little shaking, no tremor and no turn."""
         acc, gyro, rate = quietness(recent)
         return acc < self.acc_quiet and gyro < self.gyro_quiet and rate < self.max_rate
+
+
+def quiet_tail(recent: np.ndarray, p: MotionParams) -> int:
+    """How many of the last samples of `recent` [n, 6] were quiet all along: the longest tail
+    that passes the quiet test (a walking sample in it raises its spread well over the
+    threshold), at least `hush_span`."""
+    x = recent[::-1].astype(np.float64)
+    k = np.arange(1, len(x) + 1)[:, None]
+    mean = np.cumsum(x, axis=0) / k
+    var = np.maximum(np.cumsum(x * x, axis=0) / k - mean * mean, 0.0)
+    acc = np.sqrt(var[:, :3].sum(axis=1))
+    gyro = np.sqrt(var[:, 3:6].sum(axis=1))
+    rate = np.sqrt((mean[:, 3:6] ** 2).sum(axis=1))
+    ok = (acc < p.acc_quiet) & (gyro < p.gyro_quiet) & (rate < p.max_rate)
+    passing = np.flatnonzero(ok[p.hush_span - 1 :])
+    return p.hush_span + int(passing[-1]) if len(passing) else min(p.hush_span, len(x))
 
 
 def quietness(recent: np.ndarray) -> tuple[float, float, float]:
@@ -75,8 +95,7 @@ class MotionDetector:
     quiet: int = 0  # consecutive quiet strides while moving (see restart)
     run: int = 0  # strides since the phone became still (0 while moving)
     still_strides: int = 0  # strides held still so far
-    calm: int = 0  # trailing grid samples that passed the quiet or hushed test, while moving
-    settled: int = 0  # strides before this one that a stop just seen takes back (else 0)
+    settled: int = 0  # grid samples before this stride that a stop just seen takes back
 
     def restart(self) -> None:
         """A new segment (a stream's start, a gap): no state to keep, so its first quiet stride
@@ -85,29 +104,25 @@ class MotionDetector:
 
     def update(self, recent: np.ndarray, stride: int) -> bool:
         """Whether the phone moves in the stride whose window ends with `recent`: its last
-        `span` grid samples, or as many as its segment has (at least a stride's), `stride`
-        of them new. Where this stride ends a walk, `settled` says how many strides before
-        it lie wholly in samples that passed the tests: they were still too, and the tracker
-        takes their length back (the detector needs two strides to be sure; the samples were
-        quiet all along)."""
+        `lookback` grid samples, or as many as its segment has (at least a stride's), `stride`
+        of them new. Where this stride ends a walk, `settled` says how many samples before it
+        were quiet all along (`quiet_tail`): they were still too, and the tracker takes back
+        what their strides walked (the detector needs up to two strides to be sure)."""
         p = self.params
         self.settled = 0
+        tested = recent[-p.span :]
         # The loud and hushed tests look at the last samples only, so the walk before a stop
         # does not end the rest the hushed test began.
-        h_acc, h_gyro, h_rate = quietness(recent[-p.hush_span :])
+        h_acc, h_gyro, h_rate = quietness(tested[-p.hush_span :])
         if self.still:
             if h_acc > p.acc_loud or h_gyro > p.gyro_loud or h_rate > p.max_rate:
                 self.still, self.quiet = False, 0
         else:
             hushed = h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate
-            quiet = p.quiet(recent)
-            self.quiet = self.quiet + 1 if quiet else 0
-            # The samples each passing test covers, joined to the previous stride's.
-            tested = len(recent) if quiet else min(p.hush_span, len(recent)) if hushed else 0
-            self.calm = max(tested, self.calm + stride) if tested and self.calm else tested
+            self.quiet = self.quiet + 1 if p.quiet(tested) else 0
             self.still = hushed or self.quiet >= p.enter
             if self.still:
-                self.settled, self.calm = max(self.calm // stride - 1, 0), 0
+                self.settled = max(quiet_tail(recent[-p.lookback :], p) - stride, 0)
         self.run = self.run + 1 if self.still else 0
         self.still_strides += self.still
         return not self.still
@@ -117,4 +132,6 @@ class MotionDetector:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> MotionDetector:
-        return cls(**{**state, "params": MotionParams(**state["params"])})
+        # "calm": the quiet samples' count of states saved before `quiet_tail` found them.
+        kept = {k: v for k, v in state.items() if k != "calm"}
+        return cls(**{**kept, "params": MotionParams(**state["params"])})

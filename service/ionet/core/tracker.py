@@ -72,7 +72,7 @@ class WindowJob:
     attachment: str
     model: str
     moving: bool = True  # False: held still, the model's output is not used
-    settled: int = 0  # a stop just seen: strides before it that were still too (core.motion)
+    settled: int = 0  # a stop just seen: grid samples before it that were still too (core.motion)
 
 
 @dataclass(frozen=True)
@@ -142,9 +142,10 @@ class Tracker:
         self.motion = MotionDetector(params) if params is not None else None
         # The last strides' inputs, to apply a late fix at its own time (core.late_fixes).
         self.log = StrideLog(round(LATE_S * RATE_HZ / self.stride))
-        # Poses (x, y, psi) after the last strides, as far back as a stop can take them.
+        # Poses (x, y, psi) after the last strides, as far back as a stop can take them (and
+        # the one before, for the share of the stride the stop began in).
         self._trail: list[tuple[float, float, float]] = []
-        self._trail_len = params.max_settle(self.stride) + 1 if params is not None else 0
+        self._trail_len = params.max_settle(self.stride) + 2 if params is not None else 0
         self.gait = GaitSplice(self.window, self.stride)
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
@@ -264,13 +265,13 @@ class Tracker:
         first)."""
         if self.motion is None:
             return raw, [True] * len(ends), [0] * len(ends), [self.bias.bias] * len(ends)
-        span, w = self.motion.params.span, self.window
+        back, w = self.motion.params.lookback, self.window
         moving, settled, biases = [], [], []
         spliced: dict[int, np.ndarray] = {}
         for j, e in enumerate(ends):
             was_still = self.motion.still
             # Only this segment's own samples: the padding of its start is flat, not still.
-            moves = self.motion.update(raw[j, w - min(span, e + 1) :], self.stride)
+            moves = self.motion.update(raw[j, w - min(back, w, e + 1) :], self.stride)
             if moves:
                 if was_still:
                     self.gait.set_off(raw[j])
@@ -366,15 +367,25 @@ class Tracker:
 
     def _stride(self, s: StrideInput) -> Pose:
         """One stride through the filter, then its fixes. A stop takes back its `settled`
-        strides: the pose returns to where it was before them (they were still: what they
-        walked and turned was the model's lag and the gyro's bias), but never to before a
-        fix."""
+        samples: the pose returns to where it was before them (they were still: what their
+        strides walked and turned was the model's lag and the gyro's bias), along the stride
+        the stop began in by its quiet share, but never to before a fix."""
         f, dt, trail = self.filter, self.stride / RATE_HZ, self._trail
         self.log.before(f, trail)
-        n = min(s.settled, len(trail) - 1)
-        if n > 0:
-            f.x, f.y, f.psi = trail[-n - 1]
-            trail[-n:] = [trail[-n - 1]] * n
+        n, part = divmod(s.settled, self.stride)
+        taken = min(n, len(trail) - 1)
+        if taken > 0:
+            f.x, f.y, f.psi = trail[-taken - 1]
+        if part and taken == n and len(trail) > n + 1:
+            # The model's length is the window's pace over the whole stride: its still share
+            # was not walked. Its turn is the gyro's over samples of which the still ones
+            # turned nothing, so it stays.
+            (x0, y0, _), (x1, y1, p1) = trail[-n - 2], trail[-n - 1]
+            w = part / self.stride
+            f.x, f.y, f.psi = x1 - w * (x1 - x0), y1 - w * (y1 - y0), p1
+            taken += 1
+        if taken > 0:
+            trail[-taken:] = [(f.x, f.y, f.psi)] * taken
         f.step(s.dl, s.dpsi, dt, self.registry.stride_noise[s.attachment], s.moving)
         if self.strides is not None:  # only the smoother needs the prediction
             prior, prior_P = f.mean(), tuple(f.P)
@@ -386,8 +397,10 @@ class Tracker:
             trail.clear()
         if self.strides is not None:
             post = f.mean()
-            self.strides.append(Stride(s.dl, dt, prior, prior_P, post, tuple(f.P),
-                                       n > 0 or placed))  # fmt: skip
+            # A stop's take-back moves the mean only, a known shift: the smoother runs
+            # through it. A fix that set the state (the first, or the first in the world
+            # frame) breaks the chain.
+            self.strides.append(Stride(s.dl, dt, prior, prior_P, post, tuple(f.P), placed))
         if self._trail_len:
             trail.append((f.x, f.y, f.psi))
             del trail[: -self._trail_len]
