@@ -15,7 +15,8 @@ def test_smoothing_puts_every_pose_in_the_world_frame_and_uses_later_fixes() -> 
     assert walk.gt is not None
     plain = track(registry, walk.t, walk.imu).poses
     # The app's world frame: the truth's, turned and moved away from the local one.
-    fixes = draw_fixes(walk.gt, plain[0].t, plain[-1].t, FixPlan(every_s=40.0, sigma_m=2.0))
+    plan = FixPlan(every_s=40.0, sigma_m=2.0)
+    fixes = draw_fixes(walk.gt, plain[0].t, plain[-1].t, plan, walk.name)
     forward = track(registry, walk.t, walk.imu, fixes=fixes)
     smoothed = track(registry, walk.t, walk.imu, fixes=fixes, smoothed=True)
     assert {p.frame for p in smoothed.poses} == {"world"}
@@ -34,6 +35,6 @@ def test_one_fix_gives_no_heading_to_smooth_with() -> None:
     registry = ModelRegistry.load()
     walk = synthesize("pocket", duration_s=30.0, seed=2)
     assert walk.gt is not None
-    fixes = draw_fixes(walk.gt, 1.0, 2.0, FixPlan(every_s=60.0))
+    fixes = draw_fixes(walk.gt, 1.0, 2.0, FixPlan(every_s=60.0), walk.name)
     forward = track(registry, walk.t, walk.imu, fixes=fixes).poses
     assert track(registry, walk.t, walk.imu, fixes=fixes, smoothed=True).poses == forward

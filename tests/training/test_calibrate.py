@@ -54,3 +54,17 @@ def test_segments_of_the_test_split_are_scored_but_never_tuned_on() -> None:
     alone, mixed = calibrate_group(tune, noise, GRID), calibrate_group(tune + wild, noise, GRID)
     assert mixed["after"]["noise"] == alone["after"]["noise"]
     assert mixed["segments"] == {"tuned": 3, "test": 2} and mixed["after"]["test"]["without"]["n"]
+
+
+def test_no_noise_is_chosen_whose_smoothing_misses_the_bound() -> None:
+    """The noise chosen keeps REST's smoothing on the tuned segments within `slack` of the
+    current noise's: with no room (a candidate would have to halve the smoothed error, none
+    does) the current noise stays, though coverage alone would change it."""
+    segments = [segment(f"walk{k}", b) for k, b in enumerate((0.002, -0.004, 0.006, -0.001))]
+    tiny = StrideNoise(length_rel=0.01, heading=1e-4, bias0=1e-4)
+    free = calibrate_group(segments, tiny, GRID, slack=math.inf)
+    assert free["after"]["noise"] != free["before"]["noise"]
+    held = calibrate_group(segments, tiny, GRID, slack=-0.5)
+    assert held["after"]["noise"] == held["before"]["noise"]
+    guarded = calibrate_group(segments, tiny, GRID)
+    assert guarded["after"]["smoothed_m"] <= 1.05 * guarded["before"]["smoothed_m"]

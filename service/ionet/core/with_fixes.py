@@ -1,8 +1,10 @@
 """Dead reckoning between fixes, scored (`ionet evaluate --fixes-every`, `ionet crossval`).
 
-Fixes are drawn from the ground truth plus Gaussian noise (a fixed seed), one every
-`every_s` from the first pose. Three ways to use them are scored on the same fixes, by their
-absolute error in the world frame (no alignment: the fixes give the frame) from the first fix:
+Fixes are drawn from the ground truth plus Gaussian noise, one every `every_s` from the first
+pose; the noise is seeded by the plan's seed and the recording's name, so that it is the
+same on every run and independent between recordings. Three ways to use them are scored on
+the same fixes, by their absolute error in the world frame (no alignment: the fixes give the
+frame) from the first fix:
 
 * the filter (core.filter) as the service runs it, IONet's strides in;
 * PDR's steps through the same filter;
@@ -17,6 +19,7 @@ is known) and without (the plain track, turned onto the truth as `metrics.compar
 from __future__ import annotations
 
 import math
+import zlib
 from collections import Counter
 from dataclasses import dataclass
 
@@ -29,7 +32,9 @@ from ionet.core.labels import positions_at
 from ionet.core.metrics import compare
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.registry import ModelRegistry
+from ionet.core.smoother import Stride, smooth
 from ionet.core.tracker import Pose, track
+from ionet.core.world_fit import UNKNOWN_VAR, WorldFit
 
 COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
 ALIGN_M = 5.0  # reset: the line between two fixes turns the track once both are this long
@@ -42,10 +47,11 @@ class FixPlan:
     seed: int = 0
 
 
-def draw_fixes(gt: GroundTruth, t0: float, t1: float, plan: FixPlan) -> list[Fix]:
+def draw_fixes(gt: GroundTruth, t0: float, t1: float, plan: FixPlan, name: str) -> list[Fix]:
     """Fixes at t0, t0 + every_s, ... up to t1 where the truth is valid: its position plus
-    noise of `sigma_m` per axis."""
-    rng = np.random.default_rng(plan.seed)
+    noise of `sigma_m` per axis, drawn from the plan's seed and recording `name`'s. (One seed
+    for all gave every recording the same draws: short walks saw only the first few.)"""
+    rng = np.random.default_rng([plan.seed, zlib.crc32(name.encode())])
     times = np.arange(t0, t1, plan.every_s)
     xy, ok = positions_at(gt, times)
     noise = rng.normal(0.0, plan.sigma_m, size=(len(times), 2))
@@ -98,7 +104,45 @@ class Filtered:
 
 def filter_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Filtered:
     """A track's own strides (length and turn between its poses) through the filter."""
-    f, pending = PoseFilter(), list(fixes)
+    return _forward(track, fixes, noise, PoseFilter(), None)
+
+
+def smooth_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Trajectory | None:
+    """REST's `smooth` on a track's own strides, as core.tracker's batch runs it: placed in
+    the world frame by the fit onto every fix, filtered forward with them, smoothed back.
+    None where the fixes give no heading (one fix, or all in one spot)."""
+    if not fixes or not len(track.t):
+        return None
+    at = np.minimum(np.searchsorted(track.t, [f.t for f in fixes]), len(track.t) - 1)
+    fit = WorldFit()
+    for f, i in zip(fixes, at, strict=True):
+        fit.add(float(track.xy[i, 0]), float(track.xy[i, 1]), f.x, f.y, f.sigma_m)
+    if fit.var >= UNKNOWN_VAR:
+        return None
+    pf = PoseFilter()
+    x, y, pos_var = fit.place(pf.x, pf.y)
+    pf.set_world(x, y, pos_var, pf.psi + fit.angle, fit.var)
+    strides: list[Stride] = []
+    fwd = _forward(track, fixes, noise, pf, strides)
+    poses = [
+        Pose(float(t), float(p[0]), float(p[1]), 0.0, "")
+        for t, p in zip(track.t, fwd.track.xy, strict=True)
+    ]
+    back = smooth(poses, strides)
+    xy = np.array([(p.x, p.y) for p in back]).reshape(-1, 2)
+    return Trajectory(t=track.t, xy=xy, psi=track.psi)
+
+
+def _forward(
+    track: Trajectory,
+    fixes: list[Fix],
+    noise: StrideNoise,
+    f: PoseFilter,
+    strides: list[Stride] | None,
+) -> Filtered:
+    """`filter_track` from filter `f`, each stride recorded into `strides` (for the smoother)
+    where given."""
+    pending = list(fixes)
     xy, cov = np.empty_like(track.xy), np.empty((len(track.t), 3))
     known = np.zeros(len(track.t), dtype=bool)
     steps = np.diff(track.xy, axis=0, prepend=track.xy[:1])
@@ -111,8 +155,14 @@ def filter_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Fil
         turn = float((heading[k] - prev + math.pi) % (2 * math.pi) - math.pi) if dl > 0 else 0.0
         prev = float(heading[k]) if dl > 0 else prev
         f.step(dl, turn, float(dt[k]), noise, dl > 0)
+        if strides is not None:
+            prior, prior_P, placed = f.mean(), tuple(f.P), False
         while pending and pending[0].t <= track.t[k]:
+            if strides is not None:
+                placed |= f.frame == "local" or not f.aligned  # set, not updated
             f.fix(pending.pop(0))
+        if strides is not None:
+            strides.append(Stride(dl, float(dt[k]), prior, prior_P, f.mean(), tuple(f.P), placed))
         xy[k], cov[k] = (f.x, f.y), f.cov()
         known[k] = f.frame == "world" and f.sigma_heading() < 1.0
     return Filtered(Trajectory(t=track.t, xy=xy, psi=track.psi), f, cov, known)
@@ -230,7 +280,9 @@ def score_recording(
     by `plan` and with them smoothed, beside `pdr` (PDR's track of it) through the filter."""
     assert rec.gt is not None
     plain = track(registry, rec.t, rec.imu, mode)
-    fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan) if plain.poses else []
+    fixes = []
+    if plain.poses:
+        fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan, rec.name)
     fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
     smoothed = track(registry, rec.t, rec.imu, mode, fixes=fixes, smoothed=True)
     # PDR's steps take the noise of the attachment IONet's filter used most.

@@ -5,7 +5,11 @@ For each attachment, every candidate of `GRID` runs the held-out segments record
 (outside the test split: nothing is tuned on test) through the filter
 (core.with_fixes.filter_track), without fixes and with the segment's fixes, and pools over
 their poses the share of true positions inside the 1- and 2-sigma ellipses. The candidate
-whose four shares miss a 2-D Gaussian's 39 % and 86 % by the least (sum of squares) wins.
+whose four shares miss a 2-D Gaussian's 39 % and 86 % by the least (sum of squares) wins,
+among those that leave REST's smoothing (core.with_fixes.smooth_track) on the same segments
+at most `SMOOTH_SLACK` less accurate than the current noise: a wider prior can buy coverage
+by letting the smoother turn whole walks to fit the fixes' noise (a gyro-bias prior of
+0.01 rad/s did: handheld ADVIO smoothed 10.8 to 15.6 m).
 """
 
 from __future__ import annotations
@@ -23,7 +27,14 @@ import numpy as np
 from ionet.core.filter import Fix, StrideNoise
 from ionet.core.integrate import Trajectory
 from ionet.core.recording import GroundTruth
-from ionet.core.with_fixes import COVERAGE_1, COVERAGE_2, coverage_of, filter_track
+from ionet.core.with_fixes import (
+    COVERAGE_1,
+    COVERAGE_2,
+    absolute_ate,
+    coverage_of,
+    filter_track,
+    smooth_track,
+)
 
 GRID: dict[str, tuple[float, ...]] = {
     "length_rel": (0.05, 0.1, 0.2),
@@ -32,6 +43,7 @@ GRID: dict[str, tuple[float, ...]] = {
     "scale0": (0.0, 0.05, 0.1, 0.2),
 }
 CONDITIONS = ("without", "with_fixes")
+SMOOTH_SLACK = 0.05  # a candidate's smoothed ATE may exceed the current noise's by this share
 
 
 @dataclass(frozen=True)
@@ -82,6 +94,17 @@ def coverages(segments: list[HeldOut], noise: StrideNoise) -> dict[str, dict[str
                 "two": s[2] / s[0] if s[0] else math.nan} for c, s in sums.items()}  # fmt: skip
 
 
+def smoothed_ate(segments: list[HeldOut], noise: StrideNoise) -> float:
+    """Mean absolute ATE [m] from the first fix of the segments' smoothed tracks (those whose
+    fixes give a heading; nan if none)."""
+    ates = []
+    for seg in segments:
+        smoothed = smooth_track(seg.track, seg.fixes, noise)
+        if smoothed is not None:
+            ates.append(absolute_ate(smoothed, seg.gt, seg.fixes[0].t))
+    return float(np.mean(ates)) if ates else math.nan
+
+
 def miss(cov: dict[str, dict[str, float]]) -> float:
     """Squared distance of the four shares from the Gaussian's (a share not measured: 0)."""
     total = 0.0
@@ -92,25 +115,37 @@ def miss(cov: dict[str, dict[str, float]]) -> float:
 
 
 def calibrate_group(
-    segments: list[HeldOut], current: StrideNoise, grid: dict[str, tuple[float, ...]] = GRID
+    segments: list[HeldOut],
+    current: StrideNoise,
+    grid: dict[str, tuple[float, ...]] = GRID,
+    slack: float = SMOOTH_SLACK,
 ) -> dict[str, Any]:
-    """The best candidate of `grid` for one attachment, with coverage before (`current`) and
-    after, on the segments outside the test split (tuned) and on those in it (reported)."""
+    """The best candidate of `grid` for one attachment (its smoothed ATE within `slack` of
+    the current noise's), with coverage before (`current`) and after, on the segments
+    outside the test split (tuned) and on those in it (reported)."""
     tune = [s for s in segments if not s.test]
     test = [s for s in segments if s.test]
     best, best_miss = current, miss(coverages(tune, current))
+    bound = smoothed_ate(tune, current) * (1.0 + slack)  # nan: nothing to smooth
     for values in itertools.product(*grid.values()):
         cand = replace(current, **dict(zip(grid, values, strict=True)))
         m = miss(coverages(tune, cand))
-        if m < best_miss:
+        if m < best_miss and not smoothed_ate(tune, cand) > bound:
             best, best_miss = cand, m
+
+    def judged(noise: StrideNoise) -> dict[str, Any]:
+        return {
+            "noise": asdict(noise),
+            "tuned": coverages(tune, noise),
+            "test": coverages(test, noise),
+            "smoothed_m": smoothed_ate(tune, noise),
+        }
+
     return {
         "segments": {"tuned": len(tune), "test": len(test)},
-        "before": {"noise": asdict(current), "tuned": coverages(tune, current),
-                   "test": coverages(test, current)},
-        "after": {"noise": asdict(best), "tuned": coverages(tune, best),
-                  "test": coverages(test, best)},
-    }  # fmt: skip
+        "before": judged(current),
+        "after": judged(best),
+    }
 
 
 def calibrate(
@@ -142,8 +177,9 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
         "\nStride noise calibrated on the held-out tracks outside test (1- / 2-sigma coverage; "
         f"a 2-D Gaussian gives {COVERAGE_1:.0%} / {COVERAGE_2:.0%})\n",
         "| attachment | segments tuned / test | noise (length_rel, heading, bias0, scale0) | "
-        "tuned, without fixes | with fixes | test, without fixes | with fixes |",
-        "|---|---|---|---|---|---|---|",
+        "tuned, without fixes | with fixes | tuned, smoothed ATE m | test, without fixes | "
+        "with fixes |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for g, r in result.items():
         for when in ("before", "after"):
@@ -153,6 +189,7 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
                 f"| {g} ({when}) | {r['segments']['tuned']} / {r['segments']['test']} | "
                 f"{n['length_rel']:g}, {n['heading']:g}, {n['bias0']:g}, {n['scale0']:g} | "
                 f"{cell(d['tuned']['without'])} | {cell(d['tuned']['with_fixes'])} | "
+                f"{d.get('smoothed_m', math.nan):.2f} | "
                 f"{cell(d['test']['without'])} | {cell(d['test']['with_fixes'])} |"
             )
     return "\n".join(lines) + "\n"
