@@ -29,12 +29,15 @@ def free_port() -> int:
 
 
 def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for child processes: the source tree first, as pytest's `pythonpath`."""
+    """Environment for child processes: the source tree first, as pytest's `pythonpath`.
+    Servers admit by the hard cap alone (IONET_ADMIT_LOAD=0): what other tests check must not
+    depend on how busy the box is; tests/api/test_admission.py turns the measured load on."""
     path = os.pathsep.join([str(ROOT / "service"), str(ROOT / "clients" / "python")])
     old = os.environ.get("PYTHONPATH")
     return {
         **os.environ,
         "PYTHONPATH": f"{path}{os.pathsep}{old}" if old else path,
+        "IONET_ADMIT_LOAD": "0",
         **(extra or {}),
     }
 

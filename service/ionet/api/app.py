@@ -45,9 +45,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         workers = asyncio.create_task(asyncio.to_thread(service.rest.start))
         claims = asyncio.create_task(service.store.watch_claims(service.on_claim))
         writer = asyncio.create_task(service.checkpoints.run())
+        load = asyncio.create_task(service.loop_load.run())
         try:
             yield
         finally:
+            load.cancel()
             claims.cancel()
             # The sessions' last checkpoints (drained or closed) are written before it stops.
             await service.checkpoints.flush(service.settings.state_timeout_s)

@@ -78,6 +78,11 @@ class Metrics:
         self.capacity = Gauge(
             "ionet_capacity_sessions", "Streams admitted at once (IONET_MAX_SESSIONS)", registry=r
         )
+        self.loop_occupancy = Gauge(
+            "ionet_loop_occupancy",
+            "Share of wall time the event loop's thread ran or waited for a CPU (smoothed)",
+            registry=r,
+        )
         self.throttled = Counter(
             "ionet_stream_throttled_seconds_total",
             "Time streams sending faster than IONET_STREAM_RATE were not read",

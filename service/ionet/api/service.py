@@ -15,6 +15,7 @@ from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.metrics import Metrics
 from ionet.api.rest.pool import RestPool
+from ionet.api.sessions.admission import Admission, LoopLoad
 from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.openings import Openings
@@ -52,8 +53,14 @@ class Service:
         self.store: StateStore = open_store(settings.state_url, settings.state_ttl_s)
         self.checkpoints = CheckpointWriter(self.store, settings.state_timeout_s, self.metrics)
         self.draining = False  # SIGTERM: no new sessions
-        self.capacity = settings.capacity  # streams admitted at once
+        self.capacity = settings.capacity  # streams admitted at once, at most
         self.metrics.capacity.set(self.capacity)
+        self.loop_load = LoopLoad(self.metrics.loop_occupancy.set)
+        self.admission = (
+            Admission(self.loop_load, settings.admit_load, settings.sessions_per_core)
+            if settings.admit_load > 0
+            else None
+        )
         self.rest = RestPool(settings)  # processes of their own; started beside `load`
         self.openings = Openings()  # streams between their handshake and first frame
 
@@ -112,10 +119,20 @@ class Service:
             return ApiError(
                 Code.TOO_MANY_SESSIONS, f"{cap} sessions open from {client}, the maximum"
             )
-        if len(self.sessions) >= self.capacity and device_id not in self.sessions:
+        if device_id in self.sessions:
+            return None
+        if len(self.sessions) >= self.capacity:
             return ApiError(
                 Code.OVERLOADED,
                 f"{len(self.sessions)} streams open, this server's capacity; try again later",
+                s.retry_after_s,
+            )
+        if self.admission is not None and not self.admission.admits(len(self.sessions)):
+            busy = round(100 * self.loop_load.occupancy)
+            return ApiError(
+                Code.OVERLOADED,
+                f"this server is busy ({len(self.sessions)} streams, its event loop at {busy} %"
+                " of a core); try again later",
                 s.retry_after_s,
             )
         return None

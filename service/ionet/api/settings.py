@@ -39,8 +39,13 @@ class Settings(BaseSettings):
     # Concurrent streams; more are refused at once with `overloaded` (1013) and a retry hint.
     # Unset: `sessions_per_core` for each CPU this process may use (api/cpus.py).
     max_sessions: int | None = Field(default=None, ge=1)
-    # Streams one core sustains at p99 <= 50 ms (measured: docs/benchmarks.md).
+    # Streams one core sustains at p99 <= 50 ms (measured: docs/benchmarks.md); also what a
+    # fresh process admits at once before it has measured its streams (api/sessions/admission.py).
     sessions_per_core: int = Field(default=40, ge=1)
+    # Admission by measured load: a new stream is admitted while the event loop's occupancy
+    # (the share of wall time its thread ran or waited for a CPU), with the new stream's
+    # measured share, stays under this. 0: the hard cap alone.
+    admit_load: float = Field(default=0.7, ge=0.0, le=1.0)
     # What a refused stream is told to wait before it tries again [s].
     retry_after_s: float = Field(default=5.0, gt=0.0)
     # Fairness: windows a stream may have inferred, as a multiple of real time (10 a second);
