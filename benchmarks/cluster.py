@@ -19,8 +19,8 @@ from pathlib import Path
 
 import httpx
 
+from benchmarks.processes import HOST, ROOT, free_port, wait_or_kill
 from benchmarks.progress import log
-from benchmarks.server import HOST, ROOT, free_port, wait_or_kill
 
 CONF = ROOT / "deploy" / "nginx" / "ionet.conf"
 READY_S = 20.0

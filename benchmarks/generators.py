@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.server import ROOT
+from benchmarks.processes import ROOT
 
 
 def device_specs(n: int, n_sources: int, procs: int, g: int) -> list[dict]:

@@ -53,8 +53,9 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect as ws_connect
 
 from benchmarks.data import load_sources, save_sources
+from benchmarks.processes import free_port
 from benchmarks.progress import log, publish
-from benchmarks.server import Server, free_port, start_server, wait_idle
+from benchmarks.server import Server, start_server, wait_idle
 from benchmarks.step import run_step
 from benchmarks.stream_load import parse_args
 from ionet.api.wire import layout

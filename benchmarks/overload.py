@@ -3,9 +3,10 @@
     python -m benchmarks.overload                     # every scenario
     python -m benchmarks.overload --only flood,attack
 
-capacity  twice the server's capacity offered (--offered N for another count): the admitted
-          keep p99 <= 100 ms and >= 9.5 poses/s; the rest are refused (`overloaded`,
-          1013) within 1 s.
+capacity  twice the server's hard cap offered (--offered N for another count): as many are
+          admitted as the measured load lets in (IONET_ADMIT_LOAD), never more than the
+          cap; the admitted keep p99 <= 100 ms and >= 9.5 poses/s; the rest are refused
+          (`overloaded`, 1013) within 1 s.
 flood     one client at 10x real time beside 50 real-time ones: their p99 <= 50 ms.
 attack    the amplifying frame (1000 samples 0.24 s apart) and a 1 MiB frame beside 20
           real-time devices: their p99 <= 100 ms; the server's RSS returns within 50 MB.
@@ -91,9 +92,9 @@ def markdown(rows: list[dict]) -> str:
 
 def verdict(name: str, bars: dict, step: Step, rss_after: float, capacity: int) -> bool:
     ok = step.p99_ms <= bars["p99_ms"] and step.rate_min >= 9.5 and step.closed == 0
-    if name == "capacity":
-        refused = sum(step.refused.values())
-        ok = ok and refused == max(0, step.devices - capacity) and step.refused_after_max_s <= 1.0
+    if name == "capacity":  # admitted by measured load, never more than the hard cap
+        admitted = step.devices - sum(step.refused.values())
+        ok = ok and 0 < admitted <= capacity and step.refused_after_max_s <= 1.0
     if name == "attack":
         ok = ok and rss_after - step.server_rss_before_mb <= 50.0
     return ok
@@ -113,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure),
                        "--replicas", str(args.replicas)])  # fmt: skip
     base.data, base.no_ceiling = args.data, True
+    base.admit_load = None  # the service's own admission, by measured load
     out = args.out or ROOT / "out" / "benchmarks" / time.strftime("overload-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="ionet-overload-"))

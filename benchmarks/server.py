@@ -11,7 +11,6 @@ import argparse
 import contextlib
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,19 +20,12 @@ from pathlib import Path
 
 import httpx
 
+from benchmarks.processes import HOST, ROOT, free_port, wait_or_kill
 from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
 from benchmarks.server_metrics import scrape
 
-ROOT = Path(__file__).resolve().parents[1]
-HOST = "127.0.0.1"
 READY_S = 120.0  # loading and warming every model at every batch size
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind((HOST, 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -71,6 +63,8 @@ def server_env(args: argparse.Namespace) -> dict[str, str]:
             env[var] = str(value)
     if args.models:
         env["IONET_MODELS"] = str(Path(args.models).resolve())
+    if getattr(args, "admit_load", None) is not None:
+        env["IONET_ADMIT_LOAD"] = str(args.admit_load)
     return env
 
 
@@ -123,15 +117,6 @@ def wait_ready(popen: subprocess.Popen[bytes], base: str, log_path: Path) -> Non
         if time.monotonic() > deadline:
             raise TimeoutError(f"ionet serve not ready after {READY_S:.0f} s; see {log_path}")
         time.sleep(0.25)
-
-
-def wait_or_kill(popen: subprocess.Popen[bytes], grace_s: float) -> None:
-    """Wait up to `grace_s` for a process asked to end, then kill it."""
-    try:
-        popen.wait(grace_s)
-    except subprocess.TimeoutExpired:
-        popen.kill()
-        popen.wait(10)
 
 
 @contextlib.contextmanager

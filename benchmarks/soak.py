@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.cluster import nginx_conf
+from benchmarks.processes import HOST, ROOT, free_port, wait_or_kill
 from benchmarks.procstat import rss_bytes
 from benchmarks.progress import log
-from benchmarks.server import HOST, ROOT, free_port, spawn, wait_or_kill, wait_ready
+from benchmarks.server import spawn, wait_ready
 from ionet_client import ResumingStream
 
 

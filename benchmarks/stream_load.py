@@ -36,11 +36,12 @@ from pathlib import Path
 from benchmarks import ceiling as ceiling_mod
 from benchmarks.data import load_sources, save_sources
 from benchmarks.load_report import markdown, plot
+from benchmarks.processes import ROOT
 from benchmarks.procstat import background_cpu
 from benchmarks.profiling import PROFILERS
 from benchmarks.progress import log
 from benchmarks.search import search
-from benchmarks.server import ROOT, effective_settings, server_env, start_server
+from benchmarks.server import effective_settings, server_env, start_server
 from benchmarks.step import Step, run_step
 
 
@@ -65,6 +66,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--deadline-ms", type=float, help="IONET_BATCH_DEADLINE_MS")
     p.add_argument("--intra-threads", type=int, help="IONET_INTRA_THREADS")
     p.add_argument("--models", help="model directory (IONET_MODELS)")
+    p.add_argument("--admit-load", type=float, default=0.0,
+                   help="IONET_ADMIT_LOAD (default 0: every device offered is served)")  # fmt: skip
     p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
     p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
     p.add_argument("--profile", choices=sorted(PROFILERS), help="profile one extra step")
