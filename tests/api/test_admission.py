@@ -84,6 +84,16 @@ def test_a_share_once_measured_stands_after_the_streams_have_gone() -> None:
     assert room(admission, 0, now=2 * SETTLE_S) == 67
 
 
+def test_the_streams_running_are_measured_between_admissions() -> None:
+    """As the server reads its load (every 0.25 s), not only when a stream asks to come in:
+    a burst after the first one is admitted by what the first ones cost."""
+    load = loaded(0.36)
+    admission = Admission(load, target=0.7, prior_streams=40)
+    admission.observe(40, now=10.0)  # 40 streams at 36 %: 0.9 % each
+    load.occupancy = 0.0  # they leave; a new burst comes
+    assert room(admission, 0, now=10.0) == 78  # 0.9 k < 70
+
+
 def test_a_full_loop_admits_nothing() -> None:
     admission = Admission(loaded(0.95), target=0.7, prior_streams=40)
     assert not admission.admits(0, now=0.0) and not admission.admits(30, now=0.0)

@@ -55,7 +55,7 @@ class Service:
         self.draining = False  # SIGTERM: no new sessions
         self.capacity = settings.capacity  # streams admitted at once, at most
         self.metrics.capacity.set(self.capacity)
-        self.loop_load = LoopLoad(self.metrics.loop_occupancy.set)
+        self.loop_load = LoopLoad(self._loaded)
         self.admission = (
             Admission(self.loop_load, settings.admit_load, settings.sessions_per_core)
             if settings.admit_load > 0
@@ -63,6 +63,12 @@ class Service:
         )
         self.rest = RestPool(settings)  # processes of their own; started beside `load`
         self.openings = Openings()  # streams between their handshake and first frame
+
+    def _loaded(self, occupancy: float) -> None:
+        """A reading of the event loop's load: published, and each stream's share measured."""
+        self.metrics.loop_occupancy.set(occupancy)
+        if self.admission is not None:
+            self.admission.observe(len(self.sessions))
 
     def load(self) -> None:
         """Load and warm every model, start the batcher; blocking, so run it off the loop."""

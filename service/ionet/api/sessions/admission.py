@@ -77,12 +77,19 @@ class Admission:
         self.measured: float | None = None  # the last share measured, kept once streams leave
         self._recent: deque[float] = deque()  # when the streams not yet settled were admitted
 
-    def share(self, streams: int) -> float:
-        """What one stream is taken to cost, with `streams` open (0-1 of the loop)."""
+    def observe(self, streams: int, now: float | None = None) -> None:
+        """Measure one stream's share with `streams` open (at each reading of the load, and
+        at each admission)."""
+        now = time.monotonic() if now is None else now
+        while self._recent and self._recent[0] <= now - SETTLE_S:
+            self._recent.popleft()
         settled = streams - len(self._recent)
         if settled >= MEASURED_FROM and self.load.samples:
             # Over the settled ones: the recent ones' load shows only in part.
             self.measured = max(self.load.occupancy / settled, FLOOR * self.prior)
+
+    def share(self) -> float:
+        """What one stream is taken to cost (0-1 of the loop): as last measured, else the prior."""
         return self.prior if self.measured is None else self.measured
 
     def admits(self, streams: int, now: float | None = None) -> bool:
@@ -90,9 +97,8 @@ class Admission:
         target; this one may take it past by its share); an admitted one is counted as
         recent (call once per stream let in)."""
         now = time.monotonic() if now is None else now
-        while self._recent and self._recent[0] <= now - SETTLE_S:
-            self._recent.popleft()
-        if self.load.occupancy + self.share(streams) * len(self._recent) >= self.target:
+        self.observe(streams, now)
+        if self.load.occupancy + self.share() * len(self._recent) >= self.target:
             return False
         self._recent.append(now)
         return True
