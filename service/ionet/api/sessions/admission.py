@@ -5,12 +5,12 @@ on this box today, not a count fixed beforehand. `LoopLoad` measures the loop th
 occupancy: the share of wall time it ran or waited to run (Linux's per-thread schedstat; a
 box made slower by a neighbour shows as run-queue wait). `Admission` admits a stream while
 the occupancy, plus a stream's measured share (the occupancy over the streams open) for each
-admitted too recently to show in the measure, is under `target`. Before
-streams have been measured, a stream counts `target / prior_streams` (the settings'
-`sessions_per_core`), so a fresh process takes a burst of that many; measured, a stream
-counts at least a quarter of that (streams that have not started sending measure 0), and the
-last share measured stands while too few streams are open to measure it. The hard cap
-(`IONET_MAX_SESSIONS`) is checked beside it by the service.
+admitted too recently to show in the measure, is under `target`. Before streams have been
+measured, a stream counts `target / prior_streams` (the settings' `sessions_per_core`), so a
+fresh process takes a burst of that many; measured, a stream counts at least a quarter of
+that (streams that have not started sending measure 0), and the last share measured stands
+while too few streams are open to measure it. The hard cap (`IONET_MAX_SESSIONS`) is checked
+beside it by the service.
 """
 
 from __future__ import annotations
