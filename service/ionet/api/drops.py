@@ -27,8 +27,9 @@ def count_drops(metrics: Metrics, drops: Drops) -> list[tuple[Code, int, str]]:
             found.append((code, n, what))
     if drops.switches:
         metrics.attachment_switches.inc(drops.switches)
-    # Not a drop (the samples are used, a new segment starts) and not sent as a message: the
-    # counters of `end` and of a REST answer carry it.
+    # Not a drop (the samples are used, a new segment starts): counted as an error here; the
+    # stream's session says so in a `sparse_gap` message, the counters of `end` and of a REST
+    # answer carry it.
     if drops.gaps_sparse:
         metrics.errors.labels(code=Code.SPARSE_GAP).inc(drops.gaps_sparse)
     return found
