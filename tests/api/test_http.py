@@ -34,6 +34,7 @@ METRICS = {
     "ionet_errors_total": "counter",
     "ionet_attachment_switches_total": "counter",
     "ionet_capacity_sessions": "gauge",
+    "ionet_loop_occupancy": "gauge",
     "ionet_stream_throttled_seconds_total": "counter",
     "ionet_windows_abandoned_total": "counter",
     "ionet_checkpoints_total": "counter",
