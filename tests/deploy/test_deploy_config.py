@@ -45,7 +45,7 @@ SERIES = {
     "ionet_errors_total", "ionet_attachment_switches_total", "ionet_capacity_sessions",
     "ionet_stream_throttled_seconds_total", "ionet_windows_abandoned_total",
     "ionet_checkpoints_total", "ionet_state_store_up", "ionet_http_requests_total",
-    "ionet_build_info", "ionet_model_info",
+    "ionet_build_info", "ionet_model_info", "ionet_loop_occupancy",
 }  # fmt: skip
 METRIC_NAMES = HISTOGRAMS | SERIES
 
