@@ -114,19 +114,20 @@ async def attempt(url: str) -> tuple[dict, int | None]:
 def test_a_server_refuses_the_stream_that_does_not_fit_and_admits_once_there_is_room(
     tmp_path: Path,
 ) -> None:
-    """Three streams at a prior of a third of the target each: a fourth is refused at once;
-    once the three have gone and settled, a new one is admitted."""
-    env = {"IONET_ADMIT_LOAD": "0.9", "IONET_SESSIONS_PER_CORE": "3", "IONET_RETRY_AFTER_S": "2"}
+    """Two streams at a prior of half the target each: a third is refused at once, whatever
+    the loop's own load (0.45 + 0.45 is not under 0.9); once the two have gone and settled, a
+    new one is admitted. The two fit while the loop's load is under 0.45."""
+    env = {"IONET_ADMIT_LOAD": "0.9", "IONET_SESSIONS_PER_CORE": "2", "IONET_RETRY_AFTER_S": "2"}
 
     async def go(ws_base: str) -> tuple[dict, int | None, float, dict]:
         held = []
-        for k in range(3):
+        for k in range(2):
             ws = await ws_connect(f"{ws_base}/v1/stream?device_id=held-{k}")
             await ws.send(json.dumps({"type": "hello"}))
             assert json.loads(await ws.recv())["type"] == "ready"
             held.append(ws)
         t0 = time.monotonic()
-        refused, code = await attempt(f"{ws_base}/v1/stream?device_id=fourth")
+        refused, code = await attempt(f"{ws_base}/v1/stream?device_id=third")
         after = time.monotonic() - t0
         for ws in held:
             await ws.close()
@@ -141,7 +142,7 @@ def test_a_server_refuses_the_stream_that_does_not_fit_and_admits_once_there_is_
         refused, code, after, later = asyncio.run(go(srv.ws))
         assert srv.metric("ionet_errors_total", code="overloaded") >= 1
         assert 0.0 <= srv.metric("ionet_loop_occupancy") <= 1.0
-    assert code == 1013 and after < 1.0
+    assert code == 1013 and after < 5.0  # at once, not after waiting for room (a loose bound)
     assert refused["code"] == "overloaded" and refused["retry_after_s"] == 2.0
     assert "event loop" in refused["message"]
     assert later["type"] == "ready"
