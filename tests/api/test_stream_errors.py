@@ -283,7 +283,10 @@ def test_an_amplifying_frame_is_not_bridged_and_the_session_goes_on(server: Serv
     # Bridged, the frame would have made ~2400 windows; the credit allows at most 5 grid
     # samples a sample (26 at once), and the normal samples still make their 30.
     assert end["counters"]["gaps_sparse"] > 800 and end["poses"] <= (26 + 5 * 1000) // 10 + 30
-    assert sum(m["type"] == "pose" for m in got) == end["poses"] > 0
+    # The client reads only after its last frame: a loaded box may drop the oldest of the
+    # burst from its send queue, and every pose is either received or counted as dropped.
+    received = sum(m["type"] == "pose" for m in got)
+    assert received > 0 and received + end["dropped_poses"] == end["poses"]
     assert (
         server.metric("ionet_errors_total", code="sparse_gap") - before
         == end["counters"]["gaps_sparse"]
