@@ -24,12 +24,14 @@ cost would be the whole cost (the stream path runs it for every device ten times
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ionet.core.world_fit import ALIGNED_RAD, WorldFit
+from ionet.core.world_fit import ALIGNED_RAD, UNKNOWN_VAR, WorldFit
 
 GATE = 13.82  # squared Mahalanobis distance of a position fix: chi-square, 2 dof, p = 0.999
 N = 5  # the state: x, y, psi, b, s; P is N x N, row-major
@@ -147,6 +149,11 @@ class PoseFilter:
         self.P[N * B + B], self.P[N * S + S] = keep
         self.frame = "world"
 
+    def place_by(self, fit: WorldFit) -> None:
+        """`set_world` from a fit of the whole dead reckoning onto its fixes (`fit_onto`)."""
+        x, y, pos_var = fit.place(self.x, self.y)
+        self.set_world(x, y, pos_var, self.psi + fit.angle, fit.var)
+
     def fix(self, f: Fix) -> bool:
         """Apply a fix; False where the gate rejected it (counted)."""
         if self.frame == "local" or not self.aligned:
@@ -228,3 +235,16 @@ class PoseFilter:
         if len(P) == 16:  # saved before the length scale: (x, y, psi, b), scale not learned
             P = [P[4 * i + j] if i < 4 and j < 4 else 0.0 for i in range(N) for j in range(N)]
         return cls(**{**state, "P": P, "fit": fit and WorldFit(**fit)})
+
+
+def fit_onto(
+    t: Sequence[float], xy: Sequence[Sequence[float]], fixes: list[Fix]
+) -> WorldFit | None:
+    """A batch's fit of a dead-reckoned track (times `t`, positions `xy`) onto every fix, each
+    paired with the first position at or after its time (where the filter applies it); None
+    where the fixes give no heading to place it by (one fix, or all in one spot)."""
+    fit = WorldFit()
+    for f in fixes:
+        i = min(bisect.bisect_left(t, f.t), len(t) - 1)
+        fit.add(float(xy[i][0]), float(xy[i][1]), f.x, f.y, f.sigma_m)
+    return None if fit.var >= UNKNOWN_VAR else fit

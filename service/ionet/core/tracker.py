@@ -26,7 +26,7 @@ import numpy as np
 from ionet.core.attachment import AttachmentDetector
 from ionet.core.bias import GyroBias
 from ionet.core.drift import DriftEliminator
-from ionet.core.filter import Fix, PoseFilter
+from ionet.core.filter import Fix, PoseFilter, fit_onto
 from ionet.core.gait import GaitSplice
 from ionet.core.geodetic import FixFrame, GeoFix
 from ionet.core.late_fixes import LATE_S, StrideInput, StrideLog, copy_filter
@@ -36,7 +36,6 @@ from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
 from ionet.core.smoother import Stride, smooth
 from ionet.core.windows import RATE_HZ, STRIDE, WINDOW, windows_at
-from ionet.core.world_fit import UNKNOWN_VAR, WorldFit
 
 # Grid samples of history held before it is moved back to its last window - 1: a few seconds,
 # so that the move is rare and a frame only writes its own rows.
@@ -555,17 +554,12 @@ def _smoothed(
     The jobs' windows are inferred once; only the integration runs three times."""
     fixes = list(tracker._fixes)
     plain = Tracker(registry, attachment, initial).complete(jobs, out)
-    times = [p.t for p in plain]
-    fit = WorldFit()
-    for f in fixes:
-        i = min(bisect.bisect_left(times, f.t), len(plain) - 1)  # where the filter applies it
-        fit.add(plain[i].x, plain[i].y, f.x, f.y, f.sigma_m)
-    if fit.var >= UNKNOWN_VAR:  # one fix, or all in one spot: no heading to place it by
+    fit = fit_onto([p.t for p in plain], [(p.x, p.y) for p in plain], fixes)
+    if fit is None:
         return tracker.complete(jobs, out), tracker.counters
     forward = Tracker(registry, attachment, initial, record=True)
     pf = forward.filter
-    x, y, pos_var = fit.place(pf.x, pf.y)
-    pf.set_world(x, y, pos_var, pf.psi + fit.angle, fit.var)
+    pf.place_by(fit)
     for f in fixes:
         forward.add_fix(f)
     poses = forward.complete(jobs, out)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ionet.core.filter import Fix, PoseFilter, StrideNoise
+from ionet.core.filter import Fix, PoseFilter, StrideNoise, fit_onto
 from ionet.core.integrate import Trajectory
 from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
@@ -34,7 +34,6 @@ from ionet.core.recording import GroundTruth, Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.smoother import Stride, smooth
 from ionet.core.tracker import Pose, track
-from ionet.core.world_fit import UNKNOWN_VAR, WorldFit
 
 COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
 ALIGN_M = 5.0  # reset: the line between two fixes turns the track once both are this long
@@ -111,17 +110,11 @@ def smooth_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Tra
     """REST's `smooth` on a track's own strides, as core.tracker's batch runs it: placed in
     the world frame by the fit onto every fix, filtered forward with them, smoothed back.
     None where the fixes give no heading (one fix, or all in one spot)."""
-    if not fixes or not len(track.t):
-        return None
-    at = np.minimum(np.searchsorted(track.t, [f.t for f in fixes]), len(track.t) - 1)
-    fit = WorldFit()
-    for f, i in zip(fixes, at, strict=True):
-        fit.add(float(track.xy[i, 0]), float(track.xy[i, 1]), f.x, f.y, f.sigma_m)
-    if fit.var >= UNKNOWN_VAR:
+    fit = fit_onto(track.t.tolist(), track.xy.tolist(), fixes) if len(track.t) else None
+    if fit is None:
         return None
     pf = PoseFilter()
-    x, y, pos_var = fit.place(pf.x, pf.y)
-    pf.set_world(x, y, pos_var, pf.psi + fit.angle, fit.var)
+    pf.place_by(fit)
     strides: list[Stride] = []
     fwd = _forward(track, fixes, noise, pf, strides)
     poses = [
