@@ -222,7 +222,7 @@ class Clock:
 
 def test_windows_beyond_real_time_since_the_stream_opened_are_backlog() -> None:
     clock = Clock()
-    rt = RealTime(slack=20, clock=clock)
+    rt = RealTime(slack=20, per_s=10.0, clock=clock)
     assert not rt.keeps_up(1)  # a newcomer's first frame: as old as the stream, no older
     clock.now += 2.0  # 20 windows' worth of real time
     assert not rt.keeps_up(41)  # a big frame's burst is backlog, and spends nothing ...

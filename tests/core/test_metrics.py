@@ -21,6 +21,8 @@ from ionet.core.metrics import (
     error_after,
     error_cdf,
     fit_rotation,
+    length_error10_pct,
+    length_error_pct,
     p90,
     prefix_end,
     relative_error,
@@ -63,7 +65,8 @@ def test_rigidly_moved_copy_scores_zero(angle: float, shift: tuple[float, float]
     t, gt = wiggly_walk()
     est = gt @ rot(angle).T + np.array(shift)
     s = score(comparison(t, est, gt))
-    for value in (s.ate, s.rte60, s.rpe10, s.p90, s.end_pct, s.err50, s.err100):
+    values = (s.ate, s.rte60, s.rpe10, s.p90, s.end_pct, s.err50, s.err100, s.length_pct)
+    for value in (*values, s.length10_pct):
         assert value == pytest.approx(0.0, abs=1e-6)
 
 
@@ -193,3 +196,40 @@ def test_error_cdf_is_a_cdf(errors: list[float]) -> None:
 def test_fit_rotation_recovers_the_angle(angle: float) -> None:
     src = np.random.default_rng(0).normal(size=(50, 2))
     assert fit_rotation(src, src @ rot(angle).T) == pytest.approx(angle, abs=1e-9)
+
+
+def test_length_error_is_the_distance_walked_against_the_truths() -> None:
+    t, gt = wiggly_walk()
+    c = comparison(t, gt[0] + 1.2 * (gt - gt[0]), gt)
+    assert length_error_pct(c) == pytest.approx(20.0) and length_error10_pct(c) == pytest.approx(
+        20.0
+    )
+
+
+def test_length_error_sees_a_room_loop_that_ate_hides() -> None:
+    # Round and round a 2 m circle: a track 40 % too long along the true direction stays in
+    # the room, so its ATE is under the room's size, while it walked 40 % too far.
+    t = np.arange(0.0, 120.0 + 1e-9, DT)
+    gt = np.column_stack([np.cos(t / 2.0), np.sin(t / 2.0)])
+    step = np.diff(gt, axis=0)
+    est = np.vstack([gt[:1], gt[0] + np.cumsum(1.4 * step, axis=0)])
+    c = comparison(t, est, gt)
+    assert ate(c) < 2.0 * 0.4 * 2.0
+    assert length_error_pct(c) == pytest.approx(40.0, rel=1e-3)
+
+
+def test_length_error10_sees_a_walk_fast_then_slow_that_ends_right() -> None:
+    t, gt = straight_walk(120.0, 1.0)
+    scale = np.where(t < 60.0, 1.25, 0.75)
+    est_x = np.concatenate([[0.0], np.cumsum(scale[:-1] * np.diff(gt[:, 0]))])
+    c = comparison(t, np.column_stack([est_x, np.zeros_like(t)]), gt)
+    assert length_error_pct(c) == pytest.approx(0.0, abs=1e-6)
+    # 25 % off in every pair, less the pairs that straddle the change of pace (about 1 in 22)
+    assert length_error10_pct(c) == pytest.approx(25.0 * (1 - 1 / 22), rel=0.01)
+
+
+def test_length_errors_are_nan_without_travel() -> None:
+    t = np.arange(0.0, 30.0, DT)
+    still = np.zeros((len(t), 2))
+    c = comparison(t, still + 0.01 * np.column_stack([np.sin(t), np.cos(t)]), still)
+    assert math.isnan(length_error_pct(c)) and math.isnan(length_error10_pct(c))

@@ -20,7 +20,8 @@ from ionet.core.registry import (
     ModelRegistry,
 )
 from ionet.core.synthetic import synthesize
-from ionet.core.windows import make_windows
+from ionet.core.tracker import Tracker
+from ionet.core.windows import StreamShape, make_windows
 
 pytestmark = pytest.mark.skipif(
     not (DEFAULT_MODELS_DIR / MANIFEST).is_file(), reason="no shipped models/manifest.json"
@@ -180,3 +181,21 @@ def test_the_motion_stage_is_on_unless_the_manifest_turns_it_off(copy: Path, man
     )
     (copy / MANIFEST).write_text(json.dumps({**manifest, "motion": None}))
     assert ModelRegistry.load(copy, precision="fp32").motion_params is None
+
+
+def test_the_stream_shape_comes_from_the_served_models_and_must_agree(copy: Path, manifest) -> None:
+    assert ModelRegistry.load(copy, precision="fp32").stream_shape() == StreamShape(200, 10, 100.0)
+    changed = json.loads(json.dumps(manifest))
+    other = next(m for m in changed["models"] if m["name"] == "handheld-gyro")
+    other["input"]["rate_hz"] = 50.0
+    changed["defaults"]["handheld"] = "handheld-gyro"
+    (copy / MANIFEST).write_text(json.dumps(changed))
+    reg = ModelRegistry.load(copy, precision="fp32")
+    with pytest.raises(ValueError, match=r"served models differ in \(window, stride, rate_hz\)"):
+        reg.stream_shape()
+    changed["defaults"] = dict.fromkeys(changed["defaults"], "handheld-gyro")
+    changed["fallback"] = "handheld-gyro"
+    (copy / MANIFEST).write_text(json.dumps(changed))
+    reg = ModelRegistry.load(copy, precision="fp32")
+    assert reg.stream_shape().strides_per_s == 5.0
+    assert Tracker(reg).resampler.rate_hz == 50.0  # the samples go onto the models' grid

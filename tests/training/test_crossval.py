@@ -132,19 +132,27 @@ def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> Non
     assert "| 50% / 90% | - |" in table and "| ridi | 1 |" in table
 
 
-def test_length_by_walker_pairs_the_learned_and_weinbergs_length_per_person() -> None:
+def test_length_by_walker_judges_the_distance_walked_per_person() -> None:
     assert walker_of("oxiod/multi users/user2/4") == "oxiod user2"
     assert walker_of("ridi/hang_bag_speed1[0.75:1.00]") == "ridi hang"
     assert walker_of("advio/advio-01") is None and walker_of("oxiod/trolley/data2/1") is None
+    # dan_0: learned 5 % short, Weinberg 20 % long (but the smaller ATE); dan_1 the other way.
+    walks = [((-5.0, 1.0), (20.0, 0.5)), ((12.0, 2.0), (-4.0, 3.0))]
     got = [
-        {"sequence": f"ridi/dan_{k}", "method": m, "ate": ate}
-        for k, (a, b) in enumerate([(1.0, 2.0), (3.0, 2.0)])
-        for m, ate in (("gt_direction", a), ("pdr_gt_direction", b), ("ionet", 9.0))
-    ] + [{"sequence": "advio/advio-01", "method": "gt_direction", "ate": 5.0}]
+        {
+            "sequence": f"ridi/dan_{k}",
+            "method": m,
+            "length_pct": pct,
+            "length10_pct": 2 * abs(pct),
+            "ate": ate,
+        }
+        for k, pair in enumerate(walks)
+        for m, (pct, ate) in zip(("gt_direction", "pdr_gt_direction"), pair, strict=True)
+    ] + [{"sequence": "advio/advio-01", "method": "gt_direction", "length_pct": 1.0}]
     by = length_by_walker(got)
-    assert list(by) == ["ridi dan"] and by["ridi dan"]["ratio"] == 1.0
-    assert by["ridi dan"]["loses"] == ["ridi/dan_1"]
-    assert "| ridi dan | 2 | 2.00 | 2.00 | **1.00** | ridi/dan_1 |" in length_markdown(by)
+    assert list(by) == ["ridi dan"] and by["ridi dan"]["loses"] == ["ridi/dan_1"]
+    row = "| ridi dan | 2 | 8.5 | 12.0 | 17.0 | 24.0 | 1.50 | 1.75 | ridi/dan_1 |"
+    assert row in length_markdown(by)
 
 
 def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path) -> None:

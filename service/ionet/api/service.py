@@ -26,7 +26,6 @@ from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import Drops
-from ionet.core.windows import RATE_HZ, STRIDE
 
 log = logging.getLogger(__name__)
 
@@ -165,7 +164,8 @@ class Service:
         assert self.registry is not None and self.batcher is not None
         s = self.settings
         rate = s.stream_rate if rate is None else rate
-        bucket = WindowBucket(rate * RATE_HZ / STRIDE, s.stream_burst_windows)
+        per_s = self.registry.stream_shape().strides_per_s
+        bucket = WindowBucket(rate * per_s, s.stream_burst_windows)
         session = Session(
             device_id, self.registry, self.batcher, self.metrics, s.send_queue,
             s.max_inflight_windows, self.checkpoints, s.checkpoint_strides, client, bucket,

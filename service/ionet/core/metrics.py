@@ -28,6 +28,11 @@ RPE_WINDOW_S = 10.0
 MILESTONES_M = (50.0, 100.0)
 
 
+def walked(xy: np.ndarray) -> np.ndarray:
+    """[K] distance covered along a track since its first pose [m]."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))])
+
+
 @dataclass
 class Alignment:
     """Rigid 2-D map: turn by `angle` about `origin_est`, then move `origin_est` to `origin_gt`."""
@@ -60,8 +65,7 @@ class Comparison:
     @property
     def travelled(self) -> np.ndarray:
         """[K] ground-truth distance covered since the first pose [m]."""
-        step = np.linalg.norm(np.diff(self.gt, axis=0), axis=1)
-        return np.concatenate([[0.0], np.cumsum(step)])
+        return walked(self.gt)
 
 
 @dataclass
@@ -77,6 +81,8 @@ class Scores:
     err100: float  # NaN when the ground truth travels less than 100 m
     duration_s: float
     path_m: float
+    length_pct: float  # distance walked against the truth's, signed; NaN for a zero-length path
+    length10_pct: float  # NaN when no 10 s pair exists or the truth does not move in them
 
 
 def fit_rotation(src: np.ndarray, dst: np.ndarray) -> float:
@@ -93,7 +99,7 @@ def prefix_end(
     min_s: float = PREFIX_MIN_S,
 ) -> int:
     """Index of the last pose of the alignment prefix (the whole track if it never qualifies)."""
-    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt, axis=0), axis=1))])
+    travelled = walked(gt)
     done = np.flatnonzero((travelled >= distance_m) & (t - t[0] >= min_s))
     return int(done[0]) if len(done) else len(t) - 1
 
@@ -131,21 +137,25 @@ def ate(c: Comparison) -> float:
     return float(np.sqrt(np.mean(c.errors**2)))
 
 
+def pairs(t: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (i, j) of the poses `window_s` apart, matched by time (to half the median pose
+    interval), so poses dropped for bad ground truth only remove the pairs they belong to."""
+    if len(t) < 2:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    tol = 0.5 * float(np.median(np.diff(t)))
+    j = np.searchsorted(t, t + window_s - tol)
+    i = np.flatnonzero(j < len(t))
+    j = j[i]
+    pair = np.abs(t[j] - t[i] - window_s) <= tol
+    return i[pair], j[pair]
+
+
 def relative_error(c: Comparison, window_s: float) -> float:
     """RMSE over all pose pairs `window_s` apart of (estimate displacement - GT displacement).
 
-    Pairs are matched by time (to half the median pose interval), so poses dropped for bad
-    ground truth only remove the pairs they belong to. NaN when no pair exists.
+    NaN when no pair exists.
     """
-    if len(c.t) < 2:
-        return float("nan")
-    tol = 0.5 * float(np.median(np.diff(c.t)))
-    j = np.searchsorted(c.t, c.t + window_s - tol)
-    inside = j < len(c.t)
-    i = np.flatnonzero(inside)
-    j = j[inside]
-    pair = np.abs(c.t[j] - c.t[i] - window_s) <= tol
-    i, j = i[pair], j[pair]
+    i, j = pairs(c.t, window_s)
     if len(i) == 0:
         return float("nan")
     drift = (c.est[j] - c.est[i]) - (c.gt[j] - c.gt[i])
@@ -171,6 +181,28 @@ def end_error_pct(c: Comparison) -> float:
     """Final position error as a percentage of the ground-truth path length."""
     path = float(c.travelled[-1])
     return float(100.0 * c.errors[-1] / path) if path > 0 else float("nan")
+
+
+def length_error_pct(c: Comparison) -> float:
+    """Distance the estimate walked against the truth's over the whole track [%, signed].
+
+    A length error alone: the heading plays no part. ATE with the true direction does not
+    measure it in a room the walker loops in, where a track 40 % too long stays inside the
+    room; the distance does."""
+    path = float(c.travelled[-1])
+    return float(100.0 * (walked(c.est)[-1] / path - 1.0)) if path > 0 else float("nan")
+
+
+def length_error10_pct(c: Comparison, window_s: float = RPE_WINDOW_S) -> float:
+    """Distance error over every pose pair `window_s` apart, absolute, summed over the pairs
+    and divided by the truth's distance in them [%]: a scale that is right on the whole walk
+    but wrong in its parts (fast here, slow there) shows here."""
+    i, j = pairs(c.t, window_s)
+    est, gt = walked(c.est), c.travelled
+    true = float(np.sum(gt[j] - gt[i]))
+    if len(i) == 0 or true <= 0:
+        return float("nan")
+    return float(100.0 * np.sum(np.abs((est[j] - est[i]) - (gt[j] - gt[i]))) / true)
 
 
 def error_after(c: Comparison, distance_m: float) -> float:
@@ -201,4 +233,6 @@ def score(c: Comparison) -> Scores:
         err100=err100,
         duration_s=float(c.t[-1] - c.t[0]),
         path_m=float(c.travelled[-1]),
+        length_pct=length_error_pct(c),
+        length10_pct=length_error10_pct(c),
     )

@@ -26,6 +26,7 @@ from ionet.core.features import FeatureSpec, decode, model_input
 from ionet.core.filter import StrideNoise, stride_noise_of
 from ionet.core.motion import MotionParams
 from ionet.core.recording import GRAVITY
+from ionet.core.windows import WINDOW, StreamShape
 
 MANIFEST = "manifest.json"
 # A classifier entry whose graph computes its own features from raw windows.
@@ -185,7 +186,7 @@ class AttachmentClassifier:
         # Classified strides: every k-th window (the carry mode changes over seconds, and the
         # classifier is a large part of a stream's per-frame cost).
         self.every_strides = int(entry.get("every_strides", 1))
-        self.window = int(entry.get("window", 200))
+        self.window = int(entry.get("window", WINDOW))
         self.in_graph = self.takes_windows(entry)
         self._mean = np.asarray(entry["feature_mean"], dtype=np.float32)
         self._std = np.asarray(entry["feature_std"], dtype=np.float32)
@@ -200,7 +201,7 @@ class AttachmentClassifier:
     def input_shape(cls, entry: dict[str, Any]) -> list[int | None]:
         """What the entry's file takes: raw windows, or (older exports) the features."""
         if cls.takes_windows(entry):
-            return [None, int(entry.get("window", 200)), 6]
+            return [None, int(entry.get("window", WINDOW)), 6]
         return [None, len(FEATURE_NAMES)]
 
     def predict_proba(self, windows: np.ndarray) -> np.ndarray:
@@ -336,6 +337,13 @@ class ModelRegistry:
                 f"attachments: {self.attachments}"
             )
         return self.models[name]
+
+    def stream_shape(self) -> StreamShape:
+        """The window, stride and grid every served model shares (the stream's)."""
+        shapes = {StreamShape(m.window, m.stride, m.spec.rate_hz) for m in self.served()}
+        if len(shapes) > 1:
+            raise ValueError(f"served models differ in (window, stride, rate_hz): {sorted(shapes)}")
+        return shapes.pop() if shapes else StreamShape()
 
     def served(self) -> list[OdometryModel]:
         """The models `odometry` can return: each attachment's default and the fallback."""

@@ -35,11 +35,11 @@ from ionet.core.packed import pack, unpack
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import Resampler
 from ionet.core.smoother import Stride, smooth
-from ionet.core.windows import RATE_HZ, STRIDE, WINDOW, windows_at
+from ionet.core.windows import windows_at
 
-# Grid samples of history held before it is moved back to its last window - 1: a few seconds,
-# so that the move is rare and a frame only writes its own rows.
-_HISTORY_ROWS = 4 * WINDOW
+# Windows of grid samples held before the history is moved back to its last window - 1: a
+# few seconds, so that the move is rare and a frame only writes its own rows.
+_HISTORY_WINDOWS = 4
 
 
 @dataclass
@@ -117,12 +117,8 @@ class Tracker:
             if model.offset != 0:
                 # Poses carry the time of the window's last sample: that needs last-stride labels.
                 raise ValueError(f"{model.name} labels an interval other than the last stride")
-        # One window and stride for the stream, from the models' specs: a switch of model
-        # must not move which samples a window ends on.
-        shapes = {(m.window, m.stride) for m in served} or {(WINDOW, STRIDE)}
-        if len(shapes) > 1:
-            raise ValueError(f"served models differ in (window, stride): {sorted(shapes)}")
-        ((self.window, self.stride),) = shapes
+        self.shape = registry.stream_shape()
+        self.window, self.stride = self.shape.window, self.shape.stride
         classifier = registry.classifier
         # Only every k-th window is scored; a switch still needs `switch_windows` strides.
         self.every = classifier.every_strides if classifier else 1
@@ -131,7 +127,7 @@ class Tracker:
             switch_windows=-(-classifier.switch_windows // self.every) if classifier else 1,
         )
         self.detector.set_override(attachment)
-        self.resampler = Resampler()
+        self.resampler = Resampler(self.shape.rate_hz)
         self.filter = PoseFilter(*initial)
         self._fixes: list[Fix] = []  # not yet due: applied at the first stride at their time
         self.fix_frame = FixFrame()  # the fixes' kind, and a geodetic frame's anchor
@@ -140,7 +136,7 @@ class Tracker:
         params = registry.motion_params
         self.motion = MotionDetector(params) if params is not None else None
         # The last strides' inputs, to apply a late fix at its own time (core.late_fixes).
-        self.log = StrideLog(round(LATE_S * RATE_HZ / self.stride))
+        self.log = StrideLog(round(LATE_S * self.shape.rate_hz / self.stride))
         # Poses (x, y, psi) after the last strides, as far back as a stop can take them (and
         # the one before, for the share of the stride the stop began in).
         self._trail: list[tuple[float, float, float]] = []
@@ -149,7 +145,7 @@ class Tracker:
         self._segment = -1
         self._count = 0  # grid samples seen in the current segment
         # The segment's recent grid samples (at least its last window - 1): rows :_held of _buf.
-        self._buf = np.empty((_HISTORY_ROWS, 6))
+        self._buf = np.empty((_HISTORY_WINDOWS * self.window, 6))
         self._held = 0
         self._phase: int | None = None  # which windows the classifier scores (see push)
         self._issued = 0  # jobs handed out
@@ -227,7 +223,7 @@ class Tracker:
             if self._phase is None and len(chunk.t):
                 # From the stream's first grid sample, which no chunking moves (the first
                 # chunk with a window does move: that made streams differ from REST).
-                self._phase = int(chunk.t[0] * RATE_HZ / self.stride) % self.every
+                self._phase = int(chunk.t[0] * self.shape.rate_hz / self.stride) % self.every
             m = len(chunk.x)
             hist = self._append(chunk.x)
             base = self._count + m - len(hist)  # segment index of hist[0]
@@ -369,7 +365,7 @@ class Tracker:
         samples: the pose returns to where it was before them (they were still: what their
         strides walked and turned was the model's lag and the gyro's bias), along the stride
         the stop began in by its quiet share, but never to before a fix."""
-        f, dt, trail = self.filter, self.stride / RATE_HZ, self._trail
+        f, dt, trail = self.filter, self.stride / self.shape.rate_hz, self._trail
         self.log.before(f, trail)
         n, part = divmod(s.settled, self.stride)
         taken = min(n, len(trail) - 1)

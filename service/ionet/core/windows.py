@@ -8,11 +8,28 @@ attitude; that is how a pose is produced for every stride from the start of the 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 RATE_HZ = 100.0
 WINDOW = 200
 STRIDE = 10
+
+
+@dataclass(frozen=True, order=True)
+class StreamShape:
+    """The grid a stream's samples are put on and how its windows are cut from it: one for
+    all the models a stream may switch between, so a switch moves no window's end."""
+
+    window: int = WINDOW
+    stride: int = STRIDE
+    rate_hz: float = RATE_HZ
+
+    @property
+    def strides_per_s(self) -> float:
+        """Windows a second of a device streaming in real time."""
+        return self.rate_hz / self.stride
 
 
 def stride_ends(n_samples: int, stride: int = STRIDE) -> np.ndarray:

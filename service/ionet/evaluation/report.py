@@ -12,7 +12,17 @@ import numpy as np
 
 from ionet.evaluation.runner import Record
 
-METRICS = ("ate", "rte60", "rpe10", "p90", "end_pct", "err50", "err100")
+METRICS = (
+    "ate",
+    "rte60",
+    "rpe10",
+    "p90",
+    "end_pct",
+    "err50",
+    "err100",
+    "length_pct",
+    "length10_pct",
+)
 # Columns of the aggregate tables: (metric, statistic).
 SUMMARY = (
     ("ate", "median"),
@@ -22,6 +32,7 @@ SUMMARY = (
     ("rte60", "median"),
     ("p90", "median"),
     ("end_pct", "median"),
+    ("length10_pct", "median"),
 )
 
 Cell = str | float | int

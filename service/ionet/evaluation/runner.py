@@ -37,6 +37,8 @@ class Record:
     err100: float
     duration_s: float
     path_m: float
+    length_pct: float
+    length10_pct: float
     # Stops (core.stops): metres per minute the truth stood still (NaN: it never did), and
     # with three 20 s rests inserted the most one added and the growth of the walk's ATE.
     still_min: float

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from ionet.core.classifier_features import BANDS_HZ, FEATURE_NAMES
-from ionet.core.windows import RATE_HZ
+from ionet.core.windows import RATE_HZ, WINDOW
 
 F64 = torch.float64
 
@@ -37,7 +37,7 @@ class ClassifierFeatures(nn.Module):
     pick: torch.Tensor
 
     def __init__(
-        self, mean: list[float], std: list[float], window: int = 200, rate_hz: float = RATE_HZ
+        self, mean: list[float], std: list[float], window: int = WINDOW, rate_hz: float = RATE_HZ
     ) -> None:
         super().__init__()
         self.register_buffer("mean", torch.tensor(mean, dtype=torch.float32))

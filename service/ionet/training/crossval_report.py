@@ -191,41 +191,60 @@ def walker_of(sequence: str) -> str | None:
     return None
 
 
+# Per walker, from the rows of the length-alone tracks (each method's own length along the
+# true direction): the learned length's and Weinberg's.
+LENGTHS = {"learned": "gt_direction", "weinberg": "pdr_gt_direction"}
+
+
 def length_by_walker(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per walker: the mean ATE of the learned length along the true direction against
-    Weinberg's (PDR's steps) along it, and the segments where the learned one loses."""
-    ate: dict[str, dict[str, float]] = defaultdict(dict)
+    """Per walker: how far off the learned length's distance is against Weinberg's (PDR's
+    steps), over the whole walk and over 10 s, the same tracks' ATE, and the segments where
+    the learned distance is the further off. The distance is the judge: along the true
+    direction in a room the walker loops in, a track 40 % too long keeps a small ATE."""
+    by_seq: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for r in rows:
-        if r["method"] in ("gt_direction", "pdr_gt_direction"):
-            ate[r["sequence"]][r["method"]] = r["ate"]
+        for name, method in LENGTHS.items():
+            if r["method"] == method:
+                by_seq[r["sequence"]][name] = r
     out: dict[str, dict[str, Any]] = {}
-    for seq in sorted(ate):
+    for seq in sorted(by_seq):
         who = walker_of(seq)
-        if who is None or len(ate[seq]) < 2:
+        if who is None or len(by_seq[seq]) < len(LENGTHS):
             continue
-        d = out.setdefault(who, {"segments": [], "learned": [], "weinberg": []})
+        d = out.setdefault(who, {"segments": []})
         d["segments"].append(seq)
-        d["learned"].append(ate[seq]["gt_direction"])
-        d["weinberg"].append(ate[seq]["pdr_gt_direction"])
+        for name, r in by_seq[seq].items():
+            for key in ("length_pct", "length10_pct", "ate"):
+                d.setdefault(f"{name}_{key}", []).append(r[key])
     for d in out.values():
-        learned, weinberg = np.array(d["learned"]), np.array(d["weinberg"])
-        d["ratio"] = float(learned.mean() / weinberg.mean())
+        learned, weinberg = np.abs(d["learned_length_pct"]), np.abs(d["weinberg_length_pct"])
         d["loses"] = [q for q, a, b in zip(d["segments"], learned, weinberg, strict=True) if a > b]
     return out
 
 
 def length_markdown(by: dict[str, dict[str, Any]]) -> str:
     lines = [
-        "\nLength by walker: ATE [m] with the true direction and each method's own length "
-        "(learned: the network's; Weinberg: PDR's steps)\n",
-        "| walker | segments | learned | Weinberg | learned / Weinberg | where learned loses |",
-        "|---|---|---|---|---|---|",
+        "\nLength by walker: each method's own length along the true direction (learned: the "
+        "network's; Weinberg: PDR's steps); distance walked against the truth's, mean of "
+        "|error| over the walks [%], the same over 10 s, and the ATE [m]\n",
+        "| walker | segments | learned | Weinberg | learned, 10 s | Weinberg, 10 s | "
+        "ATE learned | ATE Weinberg | where learned is further off |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for who, d in by.items():
+        cells = [
+            np.mean(np.abs(d["learned_length_pct"])),
+            np.mean(np.abs(d["weinberg_length_pct"])),
+            np.mean(d["learned_length10_pct"]),
+            np.mean(d["weinberg_length10_pct"]),
+            np.mean(d["learned_ate"]),
+            np.mean(d["weinberg_ate"]),
+        ]
         loses = ", ".join(d["loses"]) or "-"
         lines.append(
-            f"| {who} | {len(d['segments'])} | {np.mean(d['learned']):.2f} | "
-            f"{np.mean(d['weinberg']):.2f} | **{d['ratio']:.2f}** | {loses} |"
+            f"| {who} | {len(d['segments'])} | "
+            + " | ".join(f"{v:.1f}" if k < 4 else f"{v:.2f}" for k, v in enumerate(cells))
+            + f" | {loses} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -19,6 +19,7 @@ from ionet.core.registry import (
     open_session,
     sha256_of,
 )
+from ionet.core.windows import WINDOW
 from ionet.training.data import JOINT
 
 INT8_ATE_TOLERANCE = 0.03  # int8 may be the default only within 3 % of fp32's val ATE
@@ -165,7 +166,7 @@ def classifier_entry(run_dir: Path, out: Path) -> dict[str, Any]:
 
     net, s = load_classifier(run_dir)
     path = out / "attachment-classifier.onnx"
-    window = 200
+    window = WINDOW  # the classifier sees the odometry models' windows
     in_graph = InGraphClassifier(net, s["feature_mean"], s["feature_std"], window)
     export_classifier(in_graph, path, window)
     entry = {

@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ionet.core.windows import STRIDE, WINDOW
 from ionet.training.config import NETWORKS
 
 
@@ -52,9 +53,9 @@ class StrideIONet(IONet):
         hidden: int = 96,
         layers: int = 2,
         dropout: float = 0.25,
-        stride: int = 10,
+        stride: int = STRIDE,
         embed: int = 64,
-        window: int = 200,
+        window: int = WINDOW,
     ) -> None:
         if stride < 1 or window % stride:
             raise ValueError(f"a chunk of {stride} samples does not divide {window} samples")

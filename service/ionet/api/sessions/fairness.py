@@ -11,10 +11,6 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from ionet.core.windows import RATE_HZ, STRIDE
-
-REAL_TIME = RATE_HZ / STRIDE  # windows a second of a device streaming as it walks
-
 
 class WindowBucket:
     def __init__(self, rate: float, burst: int) -> None:
@@ -39,15 +35,18 @@ class RealTime:
     (a big first frame, a resume's resent seconds) spend nothing, so a stream that has caught
     up is live again at once."""
 
-    def __init__(self, slack: int, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self, slack: int, per_s: float, clock: Callable[[], float] = time.monotonic
+    ) -> None:
         self.slack = float(slack)
+        self.per_s = per_s  # windows a second of a device streaming as it walks
         self._clock = clock
         self._tokens = 0.0  # a newcomer's first frame is no more live than its age
         self._at = clock()
 
     def keeps_up(self, windows: int) -> bool:
         now = self._clock()
-        self._tokens = min(self.slack, self._tokens + (now - self._at) * REAL_TIME)
+        self._tokens = min(self.slack, self._tokens + (now - self._at) * self.per_s)
         self._at = now
         if windows > self._tokens:
             return False

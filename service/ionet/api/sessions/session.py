@@ -95,7 +95,7 @@ class Session:
         self.outbox = Outbox(send_queue)
         self.max_inflight = max_inflight
         self.bucket = bucket or WindowBucket(0.0, 1)  # no limit unless given one
-        self._real_time = RealTime(LIVE_SLACK)
+        self._real_time = RealTime(LIVE_SLACK, registry.stream_shape().strides_per_s)
         self.tracker: Tracker | None = None
         self.next_seq: int | None = None
         self._pending: asyncio.Queue[_Pending] = asyncio.Queue()
