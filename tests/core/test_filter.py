@@ -108,3 +108,27 @@ def test_a_state_saved_before_the_scale_loads_with_the_scale_fixed() -> None:
     del old["s"]
     back = PoseFilter.from_state(json.loads(json.dumps(old)))
     assert back.P == f.P and back.s == 1.0 and back.cov() == f.cov()
+
+
+def test_a_stride_propagates_the_covariance_as_the_jacobian_says() -> None:
+    # The reference: F P F' + G Q G' in numpy, F the Jacobian of the stride's motion model.
+    rng = np.random.default_rng(3)
+    m = rng.normal(size=(5, 5))
+    f = PoseFilter(psi=0.4, b=0.002, s=1.1, P=(m @ m.T * 0.01).ravel().tolist(), started=True)
+    dl, dpsi, dt = 0.12, 0.03, 0.1
+    p0, s0 = np.array(f.P).reshape(5, 5), f.s
+    f.step(dl, dpsi, dt, NOISE, True)
+    psi = 0.4 + dpsi - 0.002 * dt
+    c, sn, big_l = math.cos(psi), math.sin(psi), s0 * dl
+    jac = np.eye(5)
+    jac[0, 2:] = -big_l * sn, big_l * sn * dt, dl * c
+    jac[1, 2:] = big_l * c, -big_l * c * dt, dl * sn
+    jac[2, 3] = -dt
+    g_l, g_h = np.array([c, sn, 0.0]), np.array([-big_l * sn, big_l * c, 1.0])
+    q = np.zeros((5, 5))
+    var_l = (NOISE.length_rel * dl) ** 2 + NOISE.length_abs**2
+    q[:3, :3] = np.outer(g_l, g_l) * var_l + np.outer(g_h, g_h) * NOISE.heading**2
+    q[3, 3] = NOISE.bias_walk**2
+    got = np.array(f.P).reshape(5, 5)
+    np.testing.assert_allclose(got, jac @ p0 @ jac.T + q, rtol=1e-12, atol=1e-15)
+    assert np.array_equal(got, got.T)

@@ -72,6 +72,33 @@ class Fix:
     sigma_heading: float | None = None
 
 
+def _propagate(
+    P: list[float], ex: tuple[float, float, float], ey: tuple[float, float, float], dt: float
+) -> list[float]:
+    """F P F' of one stride, F = I + E: E moves x by ex and y by ey per (psi, b, s) and psi
+    by -dt per b. Only the upper triangle is computed, then mirrored (P stays symmetric):
+    written out, a stride is a third of the loops' operations."""
+    rx, ry, rp, rb, rs = (P[N * i : N * i + N] for i in range(N))
+    # Rows x, y, psi of A = F P (rows b and s are P's).
+    ax = [rx[k] + ex[0] * rp[k] + ex[1] * rb[k] + ex[2] * rs[k] for k in range(N)]
+    ay = [ry[k] + ey[0] * rp[k] + ey[1] * rb[k] + ey[2] * rs[k] for k in range(N)]
+    ap = [rp[k] - dt * rb[k] for k in range(N)]
+    # A F', entry (i, j) for j >= i.
+    xx = ax[X] + ex[0] * ax[PSI] + ex[1] * ax[B] + ex[2] * ax[S]
+    xy = ax[Y] + ey[0] * ax[PSI] + ey[1] * ax[B] + ey[2] * ax[S]
+    yy = ay[Y] + ey[0] * ay[PSI] + ey[1] * ay[B] + ey[2] * ay[S]
+    xp, yp, pp = ax[PSI] - dt * ax[B], ay[PSI] - dt * ay[B], ap[PSI] - dt * ap[B]
+    xb, yb, pb, bb = ax[B], ay[B], ap[B], rb[B]
+    xs, ys, ps, bs, ss = ax[S], ay[S], ap[S], rb[S], rs[S]
+    return [
+        xx, xy, xp, xb, xs,
+        xy, yy, yp, yb, ys,
+        xp, yp, pp, pb, ps,
+        xb, yb, pb, bb, bs,
+        xs, ys, ps, bs, ss,
+    ]  # fmt: skip
+
+
 @dataclass
 class PoseFilter:
     """Mean (x, y, psi, b, s) and its covariance P (N x N, row-major), the frame and fix
@@ -106,30 +133,18 @@ class PoseFilter:
         psi = self.psi + dpsi - self.b * dt
         c, sn = math.cos(psi), math.sin(psi)
         L = self.s * dl
-        # F = I + E, E's entries: x by (psi, b, s), y by (psi, b, s), psi by b.
-        ex = (-L * sn, L * sn * dt, dl * c)
-        ey = (L * c, -L * c * dt, dl * sn)
-        # A = F P, row by row (rows b and s are P's).
-        rows = [P[N * i : N * i + N] for i in range(N)]
-        r2, r3, r4 = rows[PSI], rows[B], rows[S]
-        rows[X] = [rows[X][k] + ex[0] * r2[k] + ex[1] * r3[k] + ex[2] * r4[k] for k in range(N)]
-        rows[Y] = [rows[Y][k] + ey[0] * r2[k] + ey[1] * r3[k] + ey[2] * r4[k] for k in range(N)]
-        rows[PSI] = [r2[k] - dt * r3[k] for k in range(N)]
-        # P' = A F', column by column alike, plus the stride's noise.
-        out = [0.0] * (N * N)
-        for i, a in enumerate(rows):
-            out[N * i + X] = a[X] + ex[0] * a[PSI] + ex[1] * a[B] + ex[2] * a[S]
-            out[N * i + Y] = a[Y] + ey[0] * a[PSI] + ey[1] * a[B] + ey[2] * a[S]
-            out[N * i + PSI] = a[PSI] - dt * a[B]
-            out[N * i + B], out[N * i + S] = a[B], a[S]
+        out = _propagate(P, (-L * sn, L * sn * dt, dl * c), (L * c, -L * c * dt, dl * sn), dt)
         if moving:
             var_l = (noise.length_rel * dl) ** 2 + noise.length_abs**2
             var_h = noise.heading**2
             g_l = (c, sn, 0.0)
             g_h = (-L * sn, L * c, 1.0)
             for i in range(3):
-                for j in range(3):
-                    out[N * i + j] += g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
+                for j in range(i, 3):
+                    q = g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
+                    out[N * i + j] += q
+                    if j != i:
+                        out[N * j + i] += q
         out[N * B + B] += noise.bias_walk**2
         self.P = out
         if self.raw is not None:

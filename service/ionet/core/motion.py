@@ -31,6 +31,7 @@ samples gives the same states as one batch.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -57,7 +58,10 @@ class MotionParams:
 
     def quiet(self, recent: np.ndarray) -> bool:
         """The quiet test: grid samples [n, 6] with little shaking, no tremor and no turn."""
-        acc, gyro, rate = quietness(recent)
+        return self.quiet_at(*quietness(recent))
+
+    def quiet_at(self, acc: float, gyro: float, rate: float) -> bool:
+        """The quiet test of a `quietness`."""
         return acc < self.acc_quiet and gyro < self.gyro_quiet and rate < self.max_rate
 
 
@@ -79,13 +83,21 @@ def quiet_tail(recent: np.ndarray, p: MotionParams) -> int:
 
 def quietness(recent: np.ndarray) -> tuple[float, float, float]:
     """(acc spread m/s^2, gyro spread rad/s, |mean rate| rad/s) of grid samples [n, 6]."""
-    var = recent.var(axis=0)
-    rate = recent[:, 3:6].mean(axis=0)
-    return (
-        float(np.sqrt(var[:3].sum())),
-        float(np.sqrt(var[3:6].sum())),
-        float(np.sqrt(rate @ rate)),
-    )
+    return _spreads(*_moments(recent), len(recent))
+
+
+def _moments(x: np.ndarray) -> tuple[list[float], list[float]]:
+    """Per channel, the sum of the samples x [n, 6] and of their squares."""
+    return x.sum(axis=0).tolist(), np.einsum("ij,ij->j", x, x).tolist()
+
+
+def _spreads(s: list[float], q: list[float], n: int) -> tuple[float, float, float]:
+    """`quietness` from n samples' moments, in Python floats: a stride's tests are a few
+    dozen operations, cheaper so than as numpy calls on six numbers."""
+    mean = [a / n for a in s]
+    var = [max(b / n - a * a, 0.0) for a, b in zip(mean, q, strict=True)]
+    rate = mean[3] * mean[3] + mean[4] * mean[4] + mean[5] * mean[5]
+    return math.sqrt(var[0] + var[1] + var[2]), math.sqrt(var[3] + var[4] + var[5]), math.sqrt(rate)
 
 
 @dataclass
@@ -113,13 +125,22 @@ class MotionDetector:
         tested = recent[-p.span :]
         # The loud and hushed tests look at the last samples only, so the walk before a stop
         # does not end the rest the hushed test began.
-        h_acc, h_gyro, h_rate = quietness(tested[-p.hush_span :])
+        last = tested[-p.hush_span :]
+        s_last, q_last = _moments(last)
+        h_acc, h_gyro, h_rate = _spreads(s_last, q_last, len(last))
         if self.still:
             if h_acc > p.acc_loud or h_gyro > p.gyro_loud or h_rate > p.max_rate:
                 self.still, self.quiet = False, 0
         else:
             hushed = h_acc < p.acc_hush and h_gyro < p.gyro_hush and h_rate < p.max_rate
-            self.quiet = self.quiet + 1 if p.quiet(tested) else 0
+            # The quiet test over the whole span, from the last samples' moments and the rest's.
+            s_first, q_first = _moments(tested[: len(tested) - len(last)])
+            whole = _spreads(
+                [a + b for a, b in zip(s_first, s_last, strict=True)],
+                [a + b for a, b in zip(q_first, q_last, strict=True)],
+                len(tested),
+            )
+            self.quiet = self.quiet + 1 if p.quiet_at(*whole) else 0
             self.still = hushed or self.quiet >= p.enter
             if self.still:
                 self.settled = max(quiet_tail(recent[-p.lookback :], p) - stride, 0)
