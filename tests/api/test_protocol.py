@@ -10,11 +10,13 @@ import pytest
 from ionet.api.errors import Code
 from ionet.api.wire.protocol import (
     DEVICE_ID,
+    DEVICE_ID_RULE,
     End,
     FrameError,
     Hello,
     Imu,
     SetAttachment,
+    device_id_error,
     out_of_range,
     parse_binary,
     parse_text,
@@ -95,12 +97,15 @@ def test_binary_rejections() -> None:
 
 @pytest.mark.parametrize("good", ["a", "Phone-7_b.2", "x" * 64])
 def test_device_id_accepts(good: str) -> None:
-    assert DEVICE_ID.fullmatch(good)
+    assert DEVICE_ID.fullmatch(good) and device_id_error(good) is None
 
 
 @pytest.mark.parametrize("bad", ["", "x" * 65, "a b", "ü", "a/b", "a\n"])
-def test_device_id_rejects(bad: str) -> None:
+def test_device_id_rejects_with_the_rule(bad: str) -> None:
     assert not DEVICE_ID.fullmatch(bad)
+    err = device_id_error(bad, "?device_id=")
+    assert err is not None and err.code == "bad_device_id"
+    assert err.message.startswith(f"?device_id= must be {DEVICE_ID_RULE}")
 
 
 def test_json_frame_keeps_float64() -> None:

@@ -18,7 +18,7 @@ from ionet.api.batching import Batcher
 from ionet.api.metrics import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.outbox import Close
-from ionet.api.sessions.session import Session
+from ionet.api.sessions.session import Session, SessionConfig
 from ionet.api.state import MemoryStore
 from ionet.api.wire.protocol import Imu
 from ionet.core.registry import ModelRegistry
@@ -48,9 +48,8 @@ class Store(MemoryStore):
 
 def session(parts: tuple[ModelRegistry, Batcher, Metrics], store: Store) -> Session:
     registry, batcher, metrics = parts
-    s = Session("dev", registry, batcher, metrics, send_queue=10_000, max_inflight=16,
-                checkpoints=store.writer, checkpoint_every=10)  # fmt: skip
-    return s
+    config = SessionConfig(send_queue=10_000, max_inflight=16, checkpoint_every=10)
+    return Session("dev", registry, batcher, metrics, store.writer, config)
 
 
 async def feed(s: Session, rows: np.ndarray, seq0: int = 0, frame: int = FRAME) -> None:

@@ -124,6 +124,22 @@ def test_gap_starts_a_new_segment_without_inventing_motion(
     assert len(poses) == (1000 - 1) // 10 + (len(t) - 1000 - 1) // 10
 
 
+def test_new_segment_starts_one_at_the_next_sample_and_the_pose_carries_on(
+    registry: ModelRegistry, walk: Recording
+) -> None:
+    tracker = Tracker(registry)
+    assert tracker.resume_t is None
+    first = stream(tracker, walk.t[:1000], walk.imu[:1000], [1000])
+    assert tracker.resume_t == walk.t[999]
+    tracker.new_segment()
+    assert tracker.resume_t is None
+    rest = stream(tracker, walk.t[1000:], walk.imu[1000:], [len(walk.t) - 1000])
+    # No gap in time, yet a second segment: a pose per stride of its own, from where the
+    # first one ended.
+    assert tracker.counters["segments"] == 2 and len(rest) == (len(walk.t) - 1000 - 1) // 10
+    assert np.hypot(rest[0].x - first[-1].x, rest[0].y - first[-1].y) < 0.5
+
+
 def test_drops_are_counted(registry: ModelRegistry, walk: Recording) -> None:
     t, x = walk.t[:300].copy(), walk.imu[:300].copy()
     t[100] = t[99]  # duplicate

@@ -21,7 +21,7 @@ from ionet.api.sessions.fairness import WindowBucket
 from ionet.api.sessions.openings import Openings
 from ionet.api.sessions.pose_log import DevicePoses
 from ionet.api.sessions.read_pace import ReadPace
-from ionet.api.sessions.session import Session
+from ionet.api.sessions.session import Session, SessionConfig
 from ionet.api.settings import Settings
 from ionet.api.state import StateStore, open_store
 from ionet.core.registry import ModelRegistry
@@ -39,6 +39,9 @@ def attachments(registry: ModelRegistry) -> tuple[str, ...]:
 class Service:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
+        self.session_config = SessionConfig(
+            settings.send_queue, settings.max_inflight_windows, settings.checkpoint_strides
+        )
         self.metrics = Metrics()
         self.registry: ModelRegistry | None = None
         self.batcher: Batcher | None = None
@@ -167,9 +170,15 @@ class Service:
         per_s = self.registry.stream_shape().strides_per_s
         bucket = WindowBucket(rate * per_s, s.stream_burst_windows)
         session = Session(
-            device_id, self.registry, self.batcher, self.metrics, s.send_queue,
-            s.max_inflight_windows, self.checkpoints, s.checkpoint_strides, client, bucket,
-        )  # fmt: skip
+            device_id,
+            self.registry,
+            self.batcher,
+            self.metrics,
+            self.checkpoints,
+            self.session_config,
+            client,
+            bucket,
+        )
         previous = self.sessions.get(device_id)
         self.sessions[device_id] = session
         self.devices.attach(session)

@@ -8,7 +8,7 @@ from pydantic import ValidationError
 
 from ionet.api.auth import Scope, issue
 from ionet.api.settings import Settings
-from ionet.api.wire.protocol import DEVICE_ID
+from ionet.api.wire.protocol import DEVICE_ID_RULE, device_id_error
 from ionet.cli_errors import CommandError
 
 
@@ -40,8 +40,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"{name} is invalid{hint}: {e['msg']}") from None
     if secret is None:
         raise CommandError("set IONET_AUTH_SECRET (32+ characters) first")
-    if not DEVICE_ID.fullmatch(args.device):
-        raise CommandError("--device must be 1-64 characters of [A-Za-z0-9_.-]")
+    if device_id_error(args.device) is not None:
+        raise CommandError(f"--device must be {DEVICE_ID_RULE}")
     names = [s.strip() for s in args.scope.split(",") if s.strip()]
     unknown = sorted(set(names) - set(Scope))
     if unknown or not names:

@@ -109,6 +109,15 @@ class Resampler:
         self._last_x: np.ndarray = np.zeros(self.channels)
 
     @property
+    def last_t(self) -> float | None:
+        """Time of the last sample taken (None before the first or after `break_segment`)."""
+        return self._last_t
+
+    def break_segment(self) -> None:
+        """The next sample starts a new segment, whatever its time."""
+        self._last_t = None
+
+    @property
     def segment(self) -> int:
         """Id of the current segment (-1 before the first accepted sample)."""
         return self.segments - 1

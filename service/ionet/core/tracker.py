@@ -420,6 +420,15 @@ class Tracker:
             self._stride(s)
         return True
 
+    def new_segment(self) -> None:
+        """The next sample starts a new segment (the pose carries on), whatever its time."""
+        self.resampler.break_segment()
+
+    @property
+    def resume_t(self) -> float | None:
+        """Device time of the last sample taken: a client resuming sends what came after."""
+        return self.resampler.last_t
+
     def state_dict(self) -> dict[str, Any]:
         """Plain JSON-able state (the registry is not part of it)."""
         det = self.detector.state_dict()

@@ -22,7 +22,7 @@ from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox, pose_text
 from ionet.api.sessions.pose_log import PoseLog
 from ionet.api.sessions.read_pace import WATCH_COST, ReadPace
-from ionet.api.wire.protocol import DEVICE_ID
+from ionet.api.wire.protocol import device_id_error
 
 router = APIRouter()
 READ_POSES = frozenset({Scope.WATCH, Scope.REST})
@@ -113,9 +113,8 @@ async def watch(ws: WebSocket) -> None:
     service: Service = ws.app.state.service
     await ws.accept()
     device = ws.query_params.get("device_id", "")
-    if not DEVICE_ID.fullmatch(device):
-        err = ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 of [A-Za-z0-9_.-]")
-        return await refuse(ws, service.metrics, err)
+    if (refused := device_id_error(device)) is not None:
+        return await refuse(ws, service.metrics, refused)
     if not await authorized(ws, Scope.WATCH, device):
         return
     try:

@@ -17,7 +17,7 @@ from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.sensor_logger import Pushed, PushError, convert, read, read_apart
 from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
-from ionet.api.wire.protocol import DEVICE_ID
+from ionet.api.wire.protocol import device_id_error
 
 router = APIRouter()
 # Bodies up to this are read here (~20 ms of the event loop); bigger ones in a REST worker.
@@ -46,11 +46,8 @@ async def sensor_logger(request: Request) -> JSONResponse:
     if frame is not None and frame not in FRAMES:
         raise ApiError(Code.BAD_PARAMETER, f"frame must be one of {sorted(FRAMES)}, not {frame!r}")
     device = request.query_params.get("device_id") or push.device_id or ""
-    if not DEVICE_ID.fullmatch(device):
-        raise ApiError(
-            Code.BAD_DEVICE_ID,
-            "give ?device_id= (or a deviceId) of 1-64 characters of [A-Za-z0-9_.-]",
-        )
+    if (refused := device_id_error(device, "?device_id= (or the push's deviceId)")) is not None:
+        raise refused
     check_device(grant, device)
     feeds: Feeds = request.app.state.ingest
     key = "" if push.session_id is None else str(push.session_id)

@@ -58,6 +58,15 @@ class _Pending:
     stamp: float  # when the samples completing these strides arrived
 
 
+@dataclass(frozen=True)
+class SessionConfig:
+    """What every session of a service is set to (from its Settings)."""
+
+    send_queue: int  # poses queued for the socket before the oldest are dropped
+    max_inflight: int  # windows in the batcher before the next frame waits
+    checkpoint_every: int  # strides between checkpoints
+
+
 class Session:
     def __init__(
         self,
@@ -65,10 +74,8 @@ class Session:
         registry: ModelRegistry,
         batcher: Batcher,
         metrics: Metrics,
-        send_queue: int,
-        max_inflight: int,
         checkpoints: CheckpointWriter,
-        checkpoint_every: int,
+        config: SessionConfig,
         client: str = "",
         bucket: WindowBucket | None = None,
     ) -> None:
@@ -76,7 +83,7 @@ class Session:
         self.device_id = device_id
         self.client = client  # the peer's address, for the per-client session cap
         self.checkpoints = checkpoints
-        self.checkpoint_every = checkpoint_every
+        self.checkpoint_every = checkpoint_every = config.checkpoint_every
         self.last_active = time.monotonic()  # when samples last arrived (idle timeout)
         self.retired = False  # replaced: its state is no longer the device's
         self.draining = False  # the server is stopping: frames are left for the resume
@@ -92,8 +99,8 @@ class Session:
         self.registry = registry
         self.batcher = batcher
         self.metrics = metrics
-        self.outbox = Outbox(send_queue)
-        self.max_inflight = max_inflight
+        self.outbox = Outbox(config.send_queue)
+        self.max_inflight = config.max_inflight
         self.bucket = bucket or WindowBucket(0.0, 1)  # no limit unless given one
         self._real_time = RealTime(LIVE_SLACK, registry.stream_shape().strides_per_s)
         self.tracker: Tracker | None = None
@@ -201,9 +208,7 @@ class Session:
     def new_segment(self) -> None:
         """The next sample starts a new segment (the pose carries on), whatever its time."""
         assert self.tracker is not None
-        state = self.tracker.state_dict()
-        state["resampler"]["last_t"] = None  # as before the first sample: nothing to continue
-        self.tracker = Tracker.from_state(state, self.registry)
+        self.tracker.new_segment()
 
     async def push(self, imu: Imu) -> None:
         """Feed a frame's samples, `SLICE` at a time; waits while this session is over its
@@ -320,15 +325,14 @@ class Session:
     def checkpoint_state(self) -> dict[str, Any]:
         """Plain JSON-able state of the stream; complete while no window is in flight."""
         assert self.tracker is not None
-        tracker = self.tracker.state_dict()
         return {
             "v": STATE_VERSION,
             "device_id": self.device_id,
             "session": self.id,
-            "resume_t": tracker["resampler"]["last_t"],
+            "resume_t": self.tracker.resume_t,
             "dropped_poses": self.outbox.dropped,
             "unsent": [pose_dict(p) for p in self.outbox.queued()],
-            "tracker": tracker,
+            "tracker": self.tracker.state_dict(),
             "saved_at": time.time(),
         }
 

@@ -19,7 +19,6 @@ from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.session import Session
 from ionet.api.wire.protocol import (
-    DEVICE_ID,
     End,
     FixMessage,
     FrameError,
@@ -27,6 +26,7 @@ from ionet.api.wire.protocol import (
     Imu,
     NewSegment,
     SetAttachment,
+    device_id_error,
     parse_binary,
     parse_text,
 )
@@ -168,9 +168,8 @@ async def _stream(ws: WebSocket, service: Service, opened: Callable[[], None]) -
     metrics = service.metrics
     await ws.accept()
     device_id = ws.query_params.get("device_id", "")
-    if not DEVICE_ID.fullmatch(device_id):
-        err = ApiError(Code.BAD_DEVICE_ID, "device_id must be 1-64 characters of [A-Za-z0-9_.-]")
-        return await refuse(ws, metrics, err)
+    if (refused := device_id_error(device_id)) is not None:
+        return await refuse(ws, metrics, refused)
     if not await authorized(ws, Scope.STREAM, device_id):
         return
     refusal = service.refusal(device_id, ws.client.host if ws.client else "")

@@ -19,6 +19,16 @@ from ionet.core.filter import Fix
 from ionet.core.geodetic import GeoFix
 
 DEVICE_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+DEVICE_ID_RULE = "1-64 characters of [A-Za-z0-9_.-]"
+
+
+def device_id_error(value: str, given_as: str = "device_id") -> ApiError | None:
+    """The refusal of a device id that breaks the rule (None where it keeps it)."""
+    if DEVICE_ID.fullmatch(value):
+        return None
+    return ApiError(Code.BAD_DEVICE_ID, f"{given_as} must be {DEVICE_ID_RULE}, got {value[:80]!r}")
+
+
 # Far beyond any phone (±16 g, ±35 rad/s) yet small enough that no window or pose overflows:
 # rows outside are dropped (`out_of_range`) rather than turned into non-finite poses.
 T_MAX, ACC_MAX, GYRO_MAX = 1e10, 1e3, 1e2
