@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ionet.api.batching import Batcher
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 from ionet.api.sessions.fairness import RealTime
 
 

@@ -15,11 +15,11 @@ from hypothesis import strategies as st
 
 from conftest import walk
 from ionet.api.batching import Batcher
-from ionet.api.metrics import Metrics
+from ionet.api.checkpoint_store import MemoryStore
+from ionet.api.prometheus import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.outbox import Close
 from ionet.api.sessions.session import Session, SessionConfig
-from ionet.api.state import MemoryStore
 from ionet.api.wire.protocol import Imu
 from ionet.core.registry import ModelRegistry
 

@@ -34,7 +34,7 @@ PER_CORE = Settings.model_fields["sessions_per_core"].default
 DATASOURCE_UID = "ionet-prometheus"
 HEALTH, READY, METRICS = "/healthz", "/readyz", "/metrics"
 
-# The service's metric contract (ionet/api/metrics.py); histograms expose _bucket/_sum/_count.
+# The service's metric contract (ionet/api/prometheus.py); histograms expose _bucket/_sum/_count.
 HISTOGRAMS = {
     "ionet_pose_latency_seconds", "ionet_queue_wait_seconds", "ionet_inference_seconds",
     "ionet_batch_size", "ionet_http_request_duration_seconds",

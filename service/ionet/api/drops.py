@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ionet.api.errors import Code
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 from ionet.core.tracker import Drops
 
 # Drops field -> (metric reason, error code, what was wrong with the sample).

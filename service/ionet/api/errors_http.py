@@ -10,7 +10,7 @@ from pydantic import BaseModel, Field
 from starlette.status import HTTP_401_UNAUTHORIZED
 
 from ionet.api.errors import TABLE, ApiError, Code
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 
 # Every endpoint that checks a token may answer these (when IONET_AUTH_SECRET is set).
 AUTH_CODES = (Code.NO_TOKEN, Code.BAD_TOKEN, Code.TOKEN_EXPIRED, Code.WRONG_DEVICE,

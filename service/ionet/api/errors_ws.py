@@ -7,7 +7,7 @@ import json
 from starlette.websockets import WebSocket
 
 from ionet.api.errors import ApiError
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 
 
 def error_frame(err: ApiError) -> str:

@@ -11,9 +11,10 @@ import logging
 from typing import Any
 
 from ionet.api.batching import Batcher
+from ionet.api.checkpoint_store import StateStore, open_store
 from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 from ionet.api.rest.pool import RestPool
 from ionet.api.sessions.admission import Admission, LoopLoad
 from ionet.api.sessions.checkpoints import CheckpointWriter
@@ -23,7 +24,6 @@ from ionet.api.sessions.pose_log import DevicePoses
 from ionet.api.sessions.read_pace import ReadPace
 from ionet.api.sessions.session import Session, SessionConfig
 from ionet.api.settings import Settings
-from ionet.api.state import StateStore, open_store
 from ionet.core.registry import ModelRegistry
 from ionet.core.tracker import Drops
 

@@ -7,8 +7,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from ionet.api.batching.worker import Model, ModelWorker
-from ionet.api.metrics import Metrics
+from ionet.api.batching.model_thread import Model, ModelWorker
+from ionet.api.prometheus import Metrics
 
 
 class Batcher:

@@ -17,8 +17,8 @@ from collections.abc import Awaitable
 from dataclasses import dataclass, field
 from typing import Any
 
-from ionet.api.metrics import Metrics
-from ionet.api.state import StateStore
+from ionet.api.checkpoint_store import StateStore
+from ionet.api.prometheus import Metrics
 
 log = logging.getLogger(__name__)
 BACKOFF_S = 0.5  # first wait after a failed write; doubles up to MAX_BACKOFF_S

@@ -29,7 +29,7 @@ from ionet.api.batching import Batcher
 from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code, draining
 from ionet.api.errors_ws import error_frame
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter, Write
 from ionet.api.sessions.fairness import RealTime, WindowBucket
 from ionet.api.sessions.outbox import Close, Outbox, pose_dict

@@ -14,7 +14,7 @@ from starlette.types import Message
 from ionet.api.auth import Scope, authorized
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import refuse
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.session import Session

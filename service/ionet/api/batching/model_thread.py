@@ -24,7 +24,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ionet.api.metrics import Metrics
+from ionet.api.prometheus import Metrics
 
 log = logging.getLogger(__name__)
 
