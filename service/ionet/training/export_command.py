@@ -34,7 +34,6 @@ from ionet.core.registry import (
     open_session,
 )
 from ionet.training.data import JOINT, SOURCES, Track, all_windows, load_tracks
-from ionet.training.evaluate import evaluate, predict_chunked, summarise
 from ionet.training.manifest_rules import (
     INT8_ATE_TOLERANCE,
     LICENCES,
@@ -46,6 +45,7 @@ from ionet.training.manifest_rules import (
     pick_defaults,
     pick_precision,
 )
+from ionet.training.selection_scores import evaluate, predict_chunked, summarise
 
 log = logging.getLogger("ionet.export")
 

@@ -26,9 +26,9 @@ from ionet.training.data import (
     output_scale,
     targets,
 )
-from ionet.training.evaluate import Predictor, evaluate
 from ionet.training.graph import InGraph
 from ionet.training.model import IONet, build_network
+from ionet.training.selection_scores import Predictor, evaluate
 
 log = logging.getLogger("ionet.train")
 CHECKPOINT = "checkpoint.pt"

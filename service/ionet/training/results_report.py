@@ -13,7 +13,7 @@ the shipped models registered as extra methods:
   paper-size network (200-step Bi-LSTM) on the served formulation, shipped as references:
   the attachment's own such model, else the joint one (the defaults until 15 Dec).
 
-    python -m ionet.training.report --data ../shared/datasets --out runs/report \
+    python -m ionet.training.results_report --data ../shared/datasets --out runs/report \
         --figures docs/figures
 """
 
@@ -40,7 +40,7 @@ from ionet.evaluation.plots import write_plots
 from ionet.evaluation.report import aggregate
 from ionet.evaluation.runner import Record, prepare, run_all
 from ionet.training.data import SOURCES, Track, load_tracks
-from ionet.training.evaluate import evaluate, predict_chunked
+from ionet.training.selection_scores import evaluate, predict_chunked
 
 BASELINES = ["pdr", "sins", "still"]
 
