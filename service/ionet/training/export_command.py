@@ -232,19 +232,12 @@ def check_inputs(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     check_inputs(args)
-    from ionet.training.export import batch_invariance
-
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
     start = time.monotonic()
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     kept, old_classifier = carried_over(out, args.keep, keep_classifier=args.classifier is None)
-    keep_files = {f["file"] for e in kept for f in e["files"].values()}
-    if old_classifier:
-        keep_files.add(old_classifier["file"])
-    for old in out.glob("*.onnx"):
-        if old.name not in keep_files:
-            old.unlink()
+    _remove_unkept(out, kept, old_classifier)
     splits = [s for s in args.eval.split(",") if s]
     entries = []
     track_cache: dict[tuple[str, str, int], list[Track]] = {}
@@ -253,36 +246,8 @@ def run(args: argparse.Namespace) -> int:
         run_dir, name = parse_model_arg(text)
         entry, summary = export_run(run_dir, name, out)
         entry["role"] = "reference" if reference else "candidate"
-        cfg = summary["config"]
         entry["metrics"] = {"val_torch_selection": lean(summary["val"])}
-        # Every model of an attachment is scored on the same recordings (all datasets'); the
-        # joint model per attachment too, so it can compete for each attachment's default.
-        scored = list(ATTACHMENTS) if cfg["attachment"] == JOINT else [cfg["attachment"]]
-        for precision in ("fp32", "int8"):
-            sess = open_session(out, entry["files"][precision], input_dims(entry), [None, 2], 2)
-            model = OdometryModel(entry, precision, sess)
-            for split in splits:
-                parts = {}
-                for att in scored:
-                    key = (att, split, cfg["offset"])
-                    if key not in track_cache:
-                        track_cache[key] = load_tracks(
-                            args.data, att, SOURCES, split, cfg["offset"]
-                        )
-                    parts[att] = evaluate(model.predict, track_cache[key])
-                    if cfg["attachment"] == JOINT:
-                        by_att = entry["metrics"].setdefault("by_attachment", {})
-                        by_att.setdefault(att, {})[f"{split}_{precision}"] = lean(parts[att])
-                total = summarise([p for m in parts.values() for p in m["per_track"]])
-                entry["metrics"][f"{split}_{precision}"] = lean(total)
-                log.info(
-                    "%s %s %s: ATE %.2f m, RPE10 %.2f m",
-                    name,
-                    precision,
-                    split,
-                    total["ate"],
-                    total["rpe10"],
-                )
+        _score(entry, summary["config"], out, args.data, splits, track_cache)
         if reference:
             # Scored at both precisions above; shipped as int8 only to keep models/ small.
             (out / entry["files"].pop("fp32")["file"]).unlink()
@@ -290,7 +255,83 @@ def run(args: argparse.Namespace) -> int:
 
     defaults = pick_defaults(entries, dict(d.split("=", 1) for d in args.default))
     entries += kept
-    manifest: dict[str, Any] = {
+    manifest = _manifest(args, defaults, entries, out, old_classifier)
+    invariance = _batch_invariance(manifest, entries, out, args.data)
+    manifest["batch_invariance"] = invariance
+    manifest["default_precision"], manifest["precision_reason"] = pick_precision(
+        args.precision, entries, manifest["defaults"], invariance
+    )
+
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
+    for precision in ("fp32", "int8"):
+        ModelRegistry.load(out, precision=precision)  # the result must load as the service does
+    log.info(
+        "wrote %s (%d models, %.1f MB) in %.0f s",
+        out,
+        len(entries),
+        sum(p.stat().st_size for p in out.glob("*.onnx")) / 1e6,
+        time.monotonic() - start,
+    )
+    return 0
+
+
+def _remove_unkept(out: Path, kept: list[dict[str, Any]], classifier: dict | None) -> None:
+    """The ONNX files of `out` that no kept entry (or kept classifier) names."""
+    keep_files = {f["file"] for e in kept for f in e["files"].values()}
+    if classifier:
+        keep_files.add(classifier["file"])
+    for old in out.glob("*.onnx"):
+        if old.name not in keep_files:
+            old.unlink()
+
+
+def _score(
+    entry: dict[str, Any],
+    cfg: dict[str, Any],
+    out: Path,
+    data: Path,
+    splits: list[str],
+    track_cache: dict[tuple[str, str, int], list[Track]],
+) -> None:
+    """Score an exported entry at both precisions on each split, into entry["metrics"]."""
+    # Every model of an attachment is scored on the same recordings (all datasets'); the
+    # joint model per attachment too, so it can compete for each attachment's default.
+    scored = list(ATTACHMENTS) if cfg["attachment"] == JOINT else [cfg["attachment"]]
+    for precision in ("fp32", "int8"):
+        sess = open_session(out, entry["files"][precision], input_dims(entry), [None, 2], 2)
+        model = OdometryModel(entry, precision, sess)
+        for split in splits:
+            parts = {}
+            for att in scored:
+                key = (att, split, cfg["offset"])
+                if key not in track_cache:
+                    track_cache[key] = load_tracks(data, att, SOURCES, split, cfg["offset"])
+                parts[att] = evaluate(model.predict, track_cache[key])
+                if cfg["attachment"] == JOINT:
+                    by_att = entry["metrics"].setdefault("by_attachment", {})
+                    by_att.setdefault(att, {})[f"{split}_{precision}"] = lean(parts[att])
+            total = summarise([p for m in parts.values() for p in m["per_track"]])
+            entry["metrics"][f"{split}_{precision}"] = lean(total)
+            log.info(
+                "%s %s %s: ATE %.2f m, RPE10 %.2f m",
+                entry["name"],
+                precision,
+                split,
+                total["ate"],
+                total["rpe10"],
+            )
+
+
+def _manifest(
+    args: argparse.Namespace,
+    defaults: dict[str, dict[str, str]],
+    entries: list[dict[str, Any]],
+    out: Path,
+    old_classifier: dict | None,
+) -> dict[str, Any]:
+    """The manifest of the exported entries, without the batch-invariance measurements."""
+    bias = {"attachments": sorted(args.gyro_bias), "params": asdict(GyroBiasParams())}
+    return {
         "schema_version": 1,
         "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "about": "IONet odometry models (Chen et al., AAAI 2018) and the attachment classifier. "
@@ -300,26 +341,24 @@ def run(args: argparse.Namespace) -> int:
         "fallback": args.fallback,
         "models": entries,
         "licences": LICENCES,
+        "classifier": classifier_entry(args.classifier, out) if args.classifier else old_classifier,
+        "motion": {"params": asdict(MotionParams())},
+        "heading_drift": {"attachments": sorted(args.drift)} if args.drift else None,
+        "gyro_bias": bias if args.gyro_bias else None,
     }
-    manifest["classifier"] = (
-        classifier_entry(args.classifier, out) if args.classifier else old_classifier
-    )
-    manifest["motion"] = {"params": asdict(MotionParams())}
-    manifest["heading_drift"] = {"attachments": sorted(args.drift)} if args.drift else None
-    manifest["gyro_bias"] = (
-        {
-            "attachments": sorted(args.gyro_bias),
-            "params": asdict(GyroBiasParams()),
-        }
-        if args.gyro_bias
-        else None
-    )
 
-    # Batch invariance, measured on the handheld default: 64 windows of different test
-    # recordings (as the cross-session batcher mixes devices) and one whole test sequence.
+
+def _batch_invariance(
+    manifest: dict[str, Any], entries: list[dict[str, Any]], out: Path, data: Path
+) -> dict[str, dict[str, Any]]:
+    """Batch invariance per precision, measured on the handheld default: 64 windows of
+    different test recordings (as the cross-session batcher mixes devices) and one whole test
+    sequence streamed against its batch."""
+    from ionet.training.export import batch_invariance
+
     probe_name = manifest["defaults"].get("handheld") or entries[0]["name"]
     probe = next(e for e in entries if e["name"] == probe_name)
-    tracks = load_tracks(args.data, probe["attachment"], SOURCES, "test")
+    tracks = load_tracks(data, probe["attachment"], SOURCES, "test")
     rng = np.random.default_rng(0)
     mix = np.stack(
         [
@@ -339,19 +378,4 @@ def run(args: argparse.Namespace) -> int:
             "sequence": tracks[0].name,
         }
         log.info("batch invariance %s: %s", precision, invariance[precision])
-    manifest["batch_invariance"] = invariance
-    manifest["default_precision"], manifest["precision_reason"] = pick_precision(
-        args.precision, entries, manifest["defaults"], invariance
-    )
-
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
-    for precision in ("fp32", "int8"):
-        ModelRegistry.load(out, precision=precision)  # the result must load as the service does
-    log.info(
-        "wrote %s (%d models, %.1f MB) in %.0f s",
-        out,
-        len(entries),
-        sum(p.stat().st_size for p in out.glob("*.onnx")) / 1e6,
-        time.monotonic() - start,
-    )
-    return 0
+    return invariance
