@@ -141,7 +141,6 @@ def fit(
     for epoch in range(1, cfg.epochs + 1):
         t0 = time.monotonic()
         net.train()
-        losses = []
         bar = tqdm(
             sampler.epoch(rng, cfg.batch),
             total=-(-sampler.count() // cfg.batch),
@@ -149,14 +148,7 @@ def fit(
             disable=not progress,
             leave=False,
         )
-        for w, y in bar:
-            t = torch.from_numpy(targets(w, y, spec).astype(np.float32))
-            opt.zero_grad()
-            loss = loss_fn(scaled_output(model, w, spec), t, kappa)
-            loss.backward()
-            opt.step()
-            losses.append(loss.item())
-            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        losses = _train_epoch(model, opt, bar, spec, kappa)
         train_s = time.monotonic() - t0
         net.eval()
         vl = val_loss(model, val, spec, cfg)
@@ -172,18 +164,7 @@ def fit(
             "epoch_s": time.monotonic() - t0,
         }
         history.append(row)
-        log.info(
-            "epoch %d  train %.4f  val %.4f  val ATE %.2f m  RPE10 %.2f m  dist x%.2f  "
-            "(%.0f s train, %.0f s total)",
-            epoch,
-            row["train_loss"],
-            vl,
-            metrics["ate"],
-            metrics["rpe10"],
-            metrics["distance_ratio"],
-            train_s,
-            row["epoch_s"],
-        )
+        _log_epoch(row)
         if vl < best["val_loss"]:
             best = {**row, "val": metrics}
             best_state = {k: v.clone() for k, v in net.state_dict().items()}
@@ -210,6 +191,42 @@ def fit(
     torch.save({"state_dict": net.state_dict(), "summary": summary}, out_dir / CHECKPOINT)
     (out_dir / SUMMARY).write_text(json.dumps(summary, indent=1))
     return summary
+
+
+def _train_epoch(
+    model: Servable,
+    opt: torch.optim.Optimizer,
+    bar: tqdm,
+    spec: FeatureSpec,
+    kappa: float,
+) -> list[float]:
+    """One pass over the epoch's batches (`bar` yields them); each batch's loss, the last
+    ones' mean shown on the bar."""
+    losses = []
+    for w, y in bar:
+        t = torch.from_numpy(targets(w, y, spec).astype(np.float32))
+        opt.zero_grad()
+        loss = loss_fn(scaled_output(model, w, spec), t, kappa)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+        bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+    return losses
+
+
+def _log_epoch(row: dict[str, Any]) -> None:
+    log.info(
+        "epoch %d  train %.4f  val %.4f  val ATE %.2f m  RPE10 %.2f m  dist x%.2f  "
+        "(%.0f s train, %.0f s total)",
+        row["epoch"],
+        row["train_loss"],
+        row["val_loss"],
+        row["val_ate"],
+        row["val_rpe10"],
+        row["val_distance_ratio"],
+        row["train_s"],
+        row["epoch_s"],
+    )
 
 
 def load_checkpoint(run_dir: Path) -> tuple[Servable, dict[str, Any]]:
