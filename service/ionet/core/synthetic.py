@@ -19,6 +19,7 @@ the walking direction, y left, z up; phone frame: x right, y to the top, z out o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,46 +217,22 @@ class Trajectory:
     heading: np.ndarray
 
 
-def trajectory(
-    attachment: str, duration_s: float = 60.0, seed: int = 0, rate_hz: float = 100.0
-) -> Trajectory:
-    """The exact motion `synthesize` reads its sensors from."""
-    if attachment not in ATTACHMENTS:
-        raise ValueError(f"unknown attachment {attachment!r}; one of {ATTACHMENTS}")
-    if not (duration_s > 0 and rate_hz > 0):
-        raise ValueError("duration_s and rate_hz must be positive")
-    rng = np.random.default_rng(_seeds(attachment, seed)[0])
-    trolley = attachment == "trolley"
-    n = round(duration_s * rate_hz) + 1
-    # Half-step times too, for Simpson's rule on the path velocity.
-    fine = np.arange(2 * n - 1) / (2 * rate_hz)
-    t = fine[::2]
+_Offset = tuple[_Jet, _Jet, _Jet]
+_Rotations = list[tuple[int, _Jet]]
 
-    step_hz = rng.uniform(1.6, 2.0)
-    speed = rng.uniform(0.8, 1.1) if trolley else rng.uniform(0.65, 0.75) * step_hz  # m/s
-    moving, yaw_rate = _schedule(rng, duration_s, 0.5 if trolley else 0.8)
-    heading0 = rng.uniform(-np.pi, np.pi)
 
-    def walk(tt: np.ndarray) -> tuple[_Jet, _Jet, _Jet]:
-        """Walking direction and the path's horizontal velocity (x, y) at times tt."""
-        r = yaw_rate.jet(tt)
-        psi = _Jet(heading0 + yaw_rate.integral(tt), r.f, r.d1)
-        v = moving.jet(tt) * speed
-        return psi, v * _cos(psi), v * _sin(psi)
-
-    _, vx, vy = walk(fine)
-    h = 1 / rate_hz
-    xy = np.zeros((n, 2))
-    for col, vel in enumerate((vx.f, vy.f)):
-        xy[1:, col] = np.cumsum(h / 6 * (vel[:-2:2] + 4 * vel[1::2] + vel[2::2]))
-    psi, vx, vy = walk(t)
-    env = moving.jet(t)
-
-    def osc(amp: float, hz: float) -> _Jet:
-        return _oscillation(t, env, amp, hz, rng.uniform(0, 2 * np.pi))
-
+def _carriage(
+    attachment: str,
+    rng: np.random.Generator,
+    osc: Callable[[float, float], _Jet],
+    psi: _Jet,
+    step_hz: float,
+    zero: _Jet,
+) -> tuple[_Offset, _Rotations, np.ndarray]:
+    """Where the phone rides relative to the path (offset in the walking frame), how it turns
+    (rotations about axes, in order) and its fixed mount, for one attachment; `osc(amp, hz)`
+    is a gait oscillation, `psi` the walking direction."""
     stride_hz = step_hz / 2
-    zero = _const(t, 0.0)
     # Body (centre of mass) gait in the walking frame: surge, sway at stride rate, bounce.
     body = (
         osc(rng.uniform(0.01, 0.02), step_hz),
@@ -298,6 +275,48 @@ def trajectory(
             (1, zero + rng.uniform(-0.05, 0.05)),
         ]
         mount = np.eye(3)
+    return offset, rotations, mount
+
+
+def trajectory(
+    attachment: str, duration_s: float = 60.0, seed: int = 0, rate_hz: float = 100.0
+) -> Trajectory:
+    """The exact motion `synthesize` reads its sensors from."""
+    if attachment not in ATTACHMENTS:
+        raise ValueError(f"unknown attachment {attachment!r}; one of {ATTACHMENTS}")
+    if not (duration_s > 0 and rate_hz > 0):
+        raise ValueError("duration_s and rate_hz must be positive")
+    rng = np.random.default_rng(_seeds(attachment, seed)[0])
+    trolley = attachment == "trolley"
+    n = round(duration_s * rate_hz) + 1
+    # Half-step times too, for Simpson's rule on the path velocity.
+    fine = np.arange(2 * n - 1) / (2 * rate_hz)
+    t = fine[::2]
+
+    step_hz = rng.uniform(1.6, 2.0)
+    speed = rng.uniform(0.8, 1.1) if trolley else rng.uniform(0.65, 0.75) * step_hz  # m/s
+    moving, yaw_rate = _schedule(rng, duration_s, 0.5 if trolley else 0.8)
+    heading0 = rng.uniform(-np.pi, np.pi)
+
+    def walk(tt: np.ndarray) -> tuple[_Jet, _Jet, _Jet]:
+        """Walking direction and the path's horizontal velocity (x, y) at times tt."""
+        r = yaw_rate.jet(tt)
+        psi = _Jet(heading0 + yaw_rate.integral(tt), r.f, r.d1)
+        v = moving.jet(tt) * speed
+        return psi, v * _cos(psi), v * _sin(psi)
+
+    _, vx, vy = walk(fine)
+    h = 1 / rate_hz
+    xy = np.zeros((n, 2))
+    for col, vel in enumerate((vx.f, vy.f)):
+        xy[1:, col] = np.cumsum(h / 6 * (vel[:-2:2] + 4 * vel[1::2] + vel[2::2]))
+    psi, vx, vy = walk(t)
+    env = moving.jet(t)
+
+    def osc(amp: float, hz: float) -> _Jet:
+        return _oscillation(t, env, amp, hz, rng.uniform(0, 2 * np.pi))
+
+    offset, rotations, mount = _carriage(attachment, rng, osc, psi, step_hz, _const(t, 0.0))
 
     c, s = _cos(psi), _sin(psi)
     px = c * offset[0] - s * offset[1] + _Jet(xy[:, 0], vx.f, vx.d1)
