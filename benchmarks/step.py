@@ -110,13 +110,32 @@ def run_step(
         profiler.start(server, args.measure)
     time.sleep(args.measure)
     cpu = meter.stop()
-    server_cpu = sum(cpu[name] for name in server.processes)
     after = server.scrape()
-    rss = server.rss_mb()
+    rss = (rss_before, server.rss_mb())
     if profiler is not None:
         profiler.wait()
     results = generators.results(gens, n, work, ramp + args.warmup + args.measure + 60)
 
+    step = _step_of(args, n, server, (before, after), cpu, rss, results, ceiling)
+    step.passed = step.p99_ms <= args.p99_ms and step.rate_min >= args.min_rate and step.closed == 0
+    _log_step(step)
+    return step
+
+
+def _step_of(
+    args: argparse.Namespace,
+    n: int,
+    server: Server,
+    scrapes: tuple[dict, dict],
+    cpu: dict[str, float],
+    rss: tuple[float, float],
+    results: list[dict],
+    ceiling: Ceiling | None,
+) -> Step:
+    """The step's figures: the generators' results, the server's metrics between two scrapes,
+    the CPU each process used meanwhile and the server's memory before and after."""
+    before, after = scrapes
+    server_cpu = sum(cpu[name] for name in server.processes)
     tags = {t for res in results for t in res["by_tag"]}
     figures = {t: summarise([r["by_tag"][t] for r in results if t in r["by_tag"]]) for t in tags}
     main = figures.pop("device")
@@ -132,7 +151,7 @@ def run_step(
         **{k: v for k, v in main.items() if k != "devices"},
         others=figures,
         attacks={k: v for r in results for k, v in r.get("attacks", {}).items()},
-        server_rss_before_mb=rss_before,
+        server_rss_before_mb=rss[0],
         server_cpu=server_cpu,
         loadgen_cpu=sum(v for k, v in cpu.items() if k.startswith("gen")),
         machine_cpu=cpu["machine"],
@@ -140,7 +159,7 @@ def run_step(
             0.0,
             cpu["machine"] - server_cpu - sum(v for k, v in cpu.items() if k.startswith("gen")),
         ),
-        server_rss_mb=rss,
+        server_rss_mb=rss[1],
         server_p99_ms=1000 * histogram_quantile(0.99, before, after, "ionet_pose_latency_seconds"),
         batch_mean=bsum / bcount if bcount else math.nan,
         queue_p95_ms=1000 * histogram_quantile(0.95, before, after, "ionet_queue_wait_seconds"),
@@ -158,9 +177,12 @@ def run_step(
     poses_dropped = sum(delta(before, after, "ionet_poses_dropped_total").values())
     if poses_dropped:
         step.dropped["poses"] = poses_dropped
-    step.passed = step.p99_ms <= args.p99_ms and step.rate_min >= args.min_rate and step.closed == 0
+    return step
+
+
+def _log_step(step: Step) -> None:
     log(
-        f"N={n:4d} rate min/med {step.rate_min:5.2f}/{step.rate_median:5.2f}  "
+        f"N={step.devices:4d} rate min/med {step.rate_min:5.2f}/{step.rate_median:5.2f}  "
         f"p50/95/99 {step.p50_ms:6.1f}/{step.p95_ms:6.1f}/{step.p99_ms:6.1f} ms  "
         f"cpu server {step.server_cpu:5.1f}% gen {step.loadgen_cpu:5.1f}% "
         f"other {step.other_cpu:5.1f}%  batch {step.batch_mean:5.1f}  "
@@ -175,4 +197,3 @@ def run_step(
         log(f"  {step.closed} connection(s) closed early: {step.close_reasons}")
     if step.errors:
         log(f"  errors reported by the server: {step.errors}")
-    return step
