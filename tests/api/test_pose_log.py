@@ -6,8 +6,8 @@ import json
 from array import array
 
 from ionet.api.sessions import pose_log
-from ionet.api.sessions.outbox import pose_dict
 from ionet.api.sessions.pose_log import LOG_POSES, PoseLog
+from ionet.api.wire.messages import pose_dict
 from ionet.core.tracker import Pose
 
 ATTACHMENTS = ("handheld", "pocket")

@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import json
-
 from starlette.websockets import WebSocket
 
 from ionet.api.errors import ApiError
 from ionet.api.prometheus import Metrics
-
-
-def error_frame(err: ApiError) -> str:
-    return json.dumps({"type": "error", **err.body()})
+from ionet.api.wire import messages
 
 
 async def refuse(ws: WebSocket, metrics: Metrics, err: ApiError) -> None:
     """End an accepted socket that never got a session (the client can tell why)."""
     metrics.errors.labels(code=err.code).inc()
-    await ws.send_text(error_frame(err))
+    await ws.send_text(messages.error_text(err))
     await ws.close(err.close_code, err.close_reason)

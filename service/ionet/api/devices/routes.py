@@ -19,9 +19,10 @@ from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
 from ionet.api.errors_ws import refuse
 from ionet.api.service import Service
-from ionet.api.sessions.outbox import Close, Outbox, pose_text
+from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.pose_log import PoseLog
 from ionet.api.sessions.read_pace import WATCH_COST, ReadPace
+from ionet.api.wire.messages import pose_text
 from ionet.api.wire.protocol import device_id_error
 
 router = APIRouter()

@@ -3,16 +3,15 @@
 The HTTP handler converts a push and queues its rows (so the app gets its answer at once);
 the feed's task releases them in time order into the same `Session` a WebSocket stream
 uses, so the poses are the ones a stream or REST gives for the same samples. Nobody reads
-the session's send queue over a socket: a drain task takes it, keeping the errors it
-reports. A feed with no push for `FLUSH_IDLE_S` releases what it holds; one with none for
-`CLOSE_IDLE_S` ends its session (its poses stay readable).
+the session's send queue over a socket: a drain task empties it, and the feed keeps the
+errors the session reports. A feed with no push for `FLUSH_IDLE_S` releases what it holds;
+one with none for `CLOSE_IDLE_S` ends its session (its poses stay readable).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 from collections import deque
 from collections.abc import Callable
@@ -52,6 +51,7 @@ class Feed:
         self.convention: Convention | None = None
         self.duplicates = 0
         self.errors: deque[dict[str, Any]] = deque(maxlen=ERRORS_KEPT)
+        session.error_listeners.append(self.errors.append)
         self.session = session
         self.session.start(None, service.ready_info)
         self._reorder = Reorder(REORDER_S)
@@ -138,10 +138,6 @@ class Feed:
                 item = await self.session.outbox.get()
                 if isinstance(item, Close):
                     return
-                if isinstance(item, str):
-                    message = json.loads(item)
-                    if message.get("type") == "error":
-                        self.errors.append(message)
         finally:
             self._run_task.cancel()
             await self.service.close_session(self.session)

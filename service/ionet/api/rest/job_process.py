@@ -18,7 +18,7 @@ from typing import Any
 
 from ionet.api.errors import ApiError, Code
 from ionet.api.rest.trajectory import TrajectoryJob, parse_job, run
-from ionet.api.sessions.outbox import pose_dict
+from ionet.api.wire.messages import pose_dict
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import grid_samples
 

@@ -8,12 +8,12 @@ are announced by a `dropped` message ahead of the next pose sent.
 from __future__ import annotations
 
 import asyncio
-import functools
 import json
 from collections import deque
 from dataclasses import dataclass
 
 from ionet.api.errors import ApiError, Code
+from ionet.api.wire import messages
 from ionet.core.tracker import Pose
 
 # Far above what a burst of bad frames from a reading client queues (a few per frame), small
@@ -29,40 +29,6 @@ class Close:
     reason: str = ""
     drain: bool = False
     final: str | None = None
-
-
-def pose_dict(pose: Pose) -> dict[str, object]:
-    """A pose's fields as every answer writes them (REST, the pose log, checkpoints); `moving`
-    a plain bool, whatever the tracker set it from, so that json.dumps takes it."""
-    return {
-        "t": pose.t,
-        "x": pose.x,
-        "y": pose.y,
-        "psi": pose.psi,
-        "attachment": pose.attachment,
-        "moving": bool(pose.moving),
-        "cov": list(pose.cov),
-        "sigma_heading": pose.sigma_heading,
-        "frame": pose.frame,
-    }
-
-
-def pose_text(pose: Pose) -> str:
-    """The pose message; the same text as json.dumps of {"type": "pose", **pose_dict(pose)}
-    (floats are repr'd alike, and poses are finite), at a fraction of the cost: it is written
-    10 times a second per device."""
-    return (
-        f'{{"type": "pose", "t": {pose.t!r}, "x": {pose.x!r}, "y": {pose.y!r}, '
-        f'"psi": {pose.psi!r}, "attachment": {_quoted(pose.attachment)}, '
-        f'"moving": {"true" if pose.moving else "false"}, '
-        f'"cov": [{pose.cov[0]!r}, {pose.cov[1]!r}, {pose.cov[2]!r}], '
-        f'"sigma_heading": {pose.sigma_heading!r}, "frame": "{pose.frame}"}}'
-    )
-
-
-@functools.cache
-def _quoted(name: str) -> str:
-    return json.dumps(name)
 
 
 class Outbox:
@@ -126,10 +92,10 @@ class Outbox:
                 return self._close
             if self._unreported:
                 count, self._unreported = self._unreported, 0
-                return json.dumps({"type": "dropped", "poses": count, "total": self.dropped})
+                return messages.dropped(count, self.dropped)
             if self._poses:
                 pose, stamp = self._poses.popleft()
-                return pose_text(pose), stamp
+                return messages.pose_text(pose), stamp
             if self._close is not None:
                 return self._close
             self._wake.clear()

@@ -17,6 +17,7 @@ from ionet.api.errors import ApiError
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.read_pace import ReadPace
 from ionet.api.sessions.session import Session
+from ionet.api.wire import messages
 from ionet.core.tracker import Pose
 
 LOG_POSES = 36_000  # an hour at 10 Hz
@@ -136,7 +137,7 @@ class DevicePoses:
         while len(self.logs) > LOG_DEVICES:
             self.logs.popitem(last=False)
         session.listeners.append(lambda poses: self._on_poses(device, log, poses))
-        self._tell(device, {"type": "session", "session": session.id})
+        self._tell(device, messages.session(session.id))
 
     def _on_poses(self, device: str, log: PoseLog, poses: list[Pose]) -> None:
         log.extend(poses)
@@ -158,9 +159,7 @@ class DevicePoses:
         the log first, page by page as its socket takes them."""
         outbox = Outbox(WATCH_QUEUE)
         log = self.logs.get(device)
-        outbox.put_control(
-            {"type": "watching", "device_id": device, "session": log.session if log else None}
-        )
+        outbox.put_control(messages.watching(device, log.session if log else None))
         self.watchers.setdefault(device, set()).add(outbox)
         return outbox, log, log.last_t if log else None
 

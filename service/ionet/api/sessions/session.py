@@ -28,11 +28,11 @@ from starlette.status import WS_1000_NORMAL_CLOSURE
 from ionet.api.batching import Batcher
 from ionet.api.drops import MALFORMED, OUT_OF_RANGE, count_drops
 from ionet.api.errors import ApiError, Code, draining
-from ionet.api.errors_ws import error_frame
 from ionet.api.prometheus import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter, Write
 from ionet.api.sessions.fairness import RealTime, WindowBucket
-from ionet.api.sessions.outbox import Close, Outbox, pose_dict
+from ionet.api.sessions.outbox import Close, Outbox
+from ionet.api.wire import messages
 from ionet.api.wire.protocol import SEQ_MOD, FrameError, Hello, Imu, out_of_range, range_text
 from ionet.core.filter import Fix
 from ionet.core.geodetic import GeoFix, MixedFixes
@@ -117,6 +117,8 @@ class Session:
         self._completer: asyncio.Task[None] | None = None
         # Called with each batch of poses, in order (the device's pose log and watchers).
         self.listeners: list[Callable[[list[Pose]], None]] = []
+        # Called with each error message the session goes on after (a feed keeps them).
+        self.error_listeners: list[Callable[[dict[str, Any]], None]] = []
 
     @property
     def started(self) -> bool:
@@ -130,8 +132,7 @@ class Session:
             self.tracker = Tracker(self.registry, attachment, initial)
         except ValueError as err:
             raise ApiError(Code.BAD_HELLO, str(err)) from None
-        ready = {"type": "ready", "session": self.id, **info, "resumed": False}
-        self.outbox.put_control(ready)
+        self.outbox.put_control(messages.ready(self.id, info))
         self._completer = asyncio.create_task(self._complete())
 
     def resume(self, state: dict[str, Any], info: dict[str, object]) -> None:
@@ -147,33 +148,34 @@ class Session:
         ]
         self.tracker = tracker
         self.outbox.dropped = int(state["dropped_poses"])
-        self.outbox.put_control({
-            "type": "ready", "session": self.id, **info, "resumed": True,
-            "resume_t": state["resume_t"],
-        })  # fmt: skip
+        self.outbox.put_control(messages.resumed(self.id, info, state["resume_t"]))
         if tracker.anchor is not None:  # told again: the client may not have kept it
-            self.outbox.put_control(frame_anchor(tracker.anchor))
+            self.outbox.put_control(messages.frame_anchor(tracker.anchor))
         self.outbox.put_poses(unsent, time.monotonic())
         self._completer = asyncio.create_task(self._complete())
 
     def report(self, err: ApiError) -> None:
         """Count an error and tell the client; the session goes on."""
         self.metrics.errors.labels(code=err.code).inc()
-        frame: dict[str, object] = {"type": "error", **err.body()}
+        seq = err.seq if isinstance(err, FrameError) else None
         if isinstance(err, FrameError):
             if err.seq is not None:
-                frame["seq"] = err.seq
                 self._check_seq(err.seq)
             if err.rows:
                 self.metrics.samples.inc(err.rows)
                 self.metrics.samples_dropped.labels(reason=MALFORMED).inc(err.rows)
-        self.outbox.put_control(frame)
+        self._tell_error(messages.error(err) if seq is None else messages.error(err, seq=seq))
+
+    def _tell_error(self, message: dict[str, Any]) -> None:
+        for listener in self.error_listeners:
+            listener(message)
+        self.outbox.put_control(message)
 
     def fail(self, err: ApiError) -> None:
         """Report an error that ends the session, then close (with the code's close code)
         without sending queued poses."""
         self.metrics.errors.labels(code=err.code).inc()
-        self.outbox.close(Close(err.close_code, err.close_reason, final=error_frame(err)))
+        self.outbox.close(Close(err.close_code, err.close_reason, final=messages.error_text(err)))
 
     def replaced(self) -> None:
         """A newer connection of this device took over: end this one (`replaced`)."""
@@ -203,7 +205,7 @@ class Session:
             self.report(ApiError(Code.BAD_FIX, str(err)))
             return
         if anchored is None and self.tracker.anchor is not None:
-            self.outbox.put_control(frame_anchor(self.tracker.anchor))
+            self.outbox.put_control(messages.frame_anchor(self.tracker.anchor))
 
     def new_segment(self) -> None:
         """The next sample starts a new segment (the pose carries on), whatever its time."""
@@ -246,9 +248,11 @@ class Session:
         for code, n, what in count_drops(self.metrics, drops):
             self.report(ApiError(code, f"{n} sample(s) of seq {imu.seq} dropped: {what}"))
         if gaps := drops.gaps_sparse:  # counted by count_drops
-            self.outbox.put_control({"type": "error", "code": Code.SPARSE_GAP, "message":
+            what = (
                 f"{gaps} step(s) of seq {imu.seq} too long for the samples sent (under "
-                f"{MIN_RATE_HZ:g} Hz): not bridged, a new segment starts at each"})  # fmt: skip
+                f"{MIN_RATE_HZ:g} Hz): not bridged, a new segment starts at each"
+            )
+            self._tell_error(messages.error(ApiError(Code.SPARSE_GAP, what)))
 
     async def _submit(self, jobs: list[WindowJob]) -> None:
         wait = self.bucket.take(len(jobs))
@@ -313,13 +317,8 @@ class Session:
         await self._pending.join()
         await self.checkpoint()
         counters = self.tracker.counters if self.tracker else {}
-        summary = {
-            "type": "end",
-            "poses": counters.get("windows", 0),
-            "dropped_poses": self.outbox.dropped,
-            "counters": counters,
-        }
-        end = Close(WS_1000_NORMAL_CLOSURE, "end of stream", drain=True, final=json.dumps(summary))
+        summary = json.dumps(messages.end(counters, self.outbox.dropped))
+        end = Close(WS_1000_NORMAL_CLOSURE, "end of stream", drain=True, final=summary)
         self.outbox.close(end)
 
     def checkpoint_state(self) -> dict[str, Any]:
@@ -331,7 +330,7 @@ class Session:
             "session": self.id,
             "resume_t": self.tracker.resume_t,
             "dropped_poses": self.outbox.dropped,
-            "unsent": [pose_dict(p) for p in self.outbox.queued()],
+            "unsent": [messages.pose_dict(p) for p in self.outbox.queued()],
             "tracker": self.tracker.state_dict(),
             "saved_at": time.time(),
         }
@@ -373,8 +372,7 @@ class Session:
         await self.checkpoint(wait=True)
         self._final = True
         err = draining()
-        final = {"type": "error", "code": err.code, "resume_t": self.saved_t,
-                 "message": err.message}  # fmt: skip
+        final = messages.error(err, resume_t=self.saved_t)
         self.metrics.errors.labels(code=err.code).inc()
         self.outbox.close(Close(err.close_code, "reconnect and resume", drain=True,
                                 final=json.dumps(final)))  # fmt: skip
@@ -398,11 +396,6 @@ class Session:
         if self._completer is not None:
             self._completer.cancel()
         self._forget_pending()
-
-
-def frame_anchor(anchor: tuple[float, float]) -> dict[str, object]:
-    """The message giving a geodetic world frame's origin (docs/protocol.md, "Fixes")."""
-    return {"type": "frame_anchor", "lat": anchor[0], "lon": anchor[1]}
 
 
 async def _first(*events: asyncio.Event) -> None:

@@ -25,7 +25,7 @@ from websockets.exceptions import PayloadTooBig
 from websockets.frames import Frame, Opcode
 
 from ionet.api.errors import ApiError, Code
-from ionet.api.errors_ws import error_frame
+from ionet.api.wire import messages
 
 # Messages up to SMALL bytes, up to QUEUED of them, wait for the app without pausing reading.
 SMALL = 16384
@@ -78,7 +78,7 @@ def with_send_buffer(nbytes: int) -> type[asyncio.Protocol]:
             if isinstance(self.conn.parser_exc, PayloadTooBig):
                 limit = self.config.ws_max_size
                 err = ApiError(Code.FRAME_TOO_BIG, f"a message over {limit} bytes")
-                text = Frame(Opcode.TEXT, error_frame(err).encode())
+                text = Frame(Opcode.TEXT, messages.error_text(err).encode())
                 self.transport.write(text.serialize(mask=False))
             super().handle_parser_exception()
 
