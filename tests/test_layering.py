@@ -59,10 +59,12 @@ def test_service_and_training_never_import_each_other() -> None:
 
 # Inside api/: the modules that translate HTTP and WebSocket, and what they stand on.
 TRANSPORTS = (
-    "ionet.api.stream", "ionet.api.rest.routes", "ionet.api.ingest", "ionet.api.devices",
+    "ionet.api.stream", "ionet.api.rest", "ionet.api.ingest", "ionet.api.devices",
     "ionet.api.app", "ionet.api.page", "ionet.api.command",
 )  # fmt: skip
-BELOW_TRANSPORTS = ("service.py", "sessions", "wire", "batching", "errors.py", "drops.py")
+BELOW_TRANSPORTS = (
+    "service.py", "sessions", "wire", "batching", "jobs", "errors.py", "drops.py",
+)  # fmt: skip
 
 
 def test_nothing_below_a_transport_imports_one() -> None:

@@ -64,12 +64,12 @@ def test_rest_worker_runs_without_torch() -> None:
     # What a REST worker process does (it is spawned, so the blocker must be in this one).
     out = run_blocked(
         "from ionet.api.logs import log_config\n"
-        "from ionet.api.rest import job_process\n"
+        "from ionet.api.jobs import process\n"
         "from ionet.api.settings import Settings\n"
-        "job_process.init(None, None, 1, log_config(Settings()))\n"
+        "process.init(None, None, 1, log_config(Settings()))\n"
         "rows = [[i / 100, 0, 0, 9.81, 0, 0, 0] for i in range(300)]\n"
         "body = ('{\"samples\": %s}' % rows).encode()\n"
-        "answer = job_process.compute(body, 'application/json', {}, 1000, {})\n"
+        "answer = process.compute(body, 'application/json', {}, 1000, {})\n"
         "print(answer.poses)\n"
     )
     assert out.returncode == 0, out.stderr

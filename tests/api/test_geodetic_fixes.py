@@ -12,7 +12,7 @@ import pymap3d
 import pytest
 
 from conftest import Server, walk
-from ionet.api.rest.schemas import TrajectoryResponse
+from ionet.api.jobs.schemas import TrajectoryResponse
 from ionet_client import connect
 
 LAT0, LON0 = 51.7520, -1.2577

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import SERVER_ENV, Server, serve, walk
-from ionet.api.rest.schemas import TrajectoryResponse
+from ionet.api.jobs.schemas import TrajectoryResponse
 
 SAMPLES = walk("pocket", 6.0, seed=3)
 JSON = "application/json"
@@ -48,7 +48,7 @@ def test_json_trajectory(server: Server, models: list[dict[str, str]]) -> None:
 
 
 def test_the_answer_is_the_documented_schema(server: Server) -> None:
-    # The worker writes the JSON by hand (api/rest/job_process.py); the schema documents it.
+    # The worker writes the JSON by hand (api/jobs/process.py); the schema documents it.
     body = server.post("/v1/trajectory", json={"samples": SAMPLES.tolist()}).json()
     assert TrajectoryResponse.model_validate(body, strict=True).model_dump() == body
 

@@ -14,8 +14,8 @@ from ionet.api.batching import Batcher
 from ionet.api.checkpoint_store import StateStore, open_store
 from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
+from ionet.api.jobs.pool import RestPool
 from ionet.api.prometheus import Metrics
-from ionet.api.rest.pool import RestPool
 from ionet.api.sessions.admission import Admission, LoopLoad
 from ionet.api.sessions.checkpoints import CheckpointWriter
 from ionet.api.sessions.fairness import WindowBucket

@@ -12,10 +12,10 @@ from ionet.api.auth import Scope, authorize, check_device
 from ionet.api.drops import MALFORMED
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
+from ionet.api.http_body import read_body
 from ionet.api.ingest.convention import FRAMES
 from ionet.api.ingest.feed import Feeds
 from ionet.api.ingest.sensor_logger import Pushed, PushError, convert, read, read_apart
-from ionet.api.rest.trajectory import read_body
 from ionet.api.service import Service
 from ionet.api.wire.protocol import device_id_error
 

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import Convention, detect
 from ionet.api.ingest.location import LOCATION, Located, located
-from ionet.api.rest.job_process import Refusal
+from ionet.api.jobs.process import Refusal
 
 USED = ("accelerometer", "totalacceleration", "gravity", "gyroscope")
 

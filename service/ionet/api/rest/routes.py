@@ -11,8 +11,8 @@ from prometheus_client import CONTENT_TYPE_LATEST
 from ionet.api.auth import Scope, require
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_http import AUTH_CODES, error_responses
-from ionet.api.rest.schemas import TrajectoryRequest, TrajectoryResponse, inline_refs
-from ionet.api.rest.trajectory import read_body
+from ionet.api.http_body import read_body
+from ionet.api.jobs.schemas import TrajectoryRequest, TrajectoryResponse, inline_refs
 from ionet.api.service import Service
 
 router = APIRouter()

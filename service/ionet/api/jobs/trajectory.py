@@ -10,10 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import ValidationError
-from starlette.requests import Request
 
 from ionet.api.errors import ApiError, Code
-from ionet.api.rest.schemas import TrajectoryRequest
+from ionet.api.jobs.schemas import TrajectoryRequest
 from ionet.api.wire.protocol import out_of_range, range_text
 from ionet.core.filter import Fix
 from ionet.core.geodetic import GeoFix, MixedFixes
@@ -38,20 +37,6 @@ class TrajectoryJob:
     def where(self, i: int) -> str:
         """How an answer names sample i: the CSV row, or its index in `samples`."""
         return f"samples[{i}]" if self.rows is None else f"row {int(self.rows[i])}"
-
-
-async def read_body(request: Request, limit: int) -> bytes:
-    """The body, refused (413) as soon as it is known to exceed `limit` bytes."""
-    declared = request.headers.get("content-length", "")
-    if declared.isdigit() and int(declared) > limit:
-        raise ApiError(Code.TOO_LARGE, f"body of {declared} bytes; the limit is {limit}")
-    chunks, size = [], 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > limit:
-            raise ApiError(Code.TOO_LARGE, f"body over {limit} bytes")
-        chunks.append(chunk)
-    return b"".join(chunks)
 
 
 def _code_for(err: ValidationError) -> Code:

@@ -1,6 +1,6 @@
 """What a REST worker process runs: parse a body, check its cost, track it, write the answer.
 
-Everything here happens in the worker (`ionet.api.rest.pool`), so a recording's parsing,
+Everything here happens in the worker (`ionet.api.jobs.pool`), so a recording's parsing,
 resampling, windows and inference never hold the streaming process's GIL. Each worker loads
 the models once (`init`); answers leave as JSON bytes with the numbers metrics need.
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ionet.api.errors import ApiError, Code
-from ionet.api.rest.trajectory import TrajectoryJob, parse_job, run
+from ionet.api.jobs.trajectory import TrajectoryJob, parse_job, run
 from ionet.api.wire.messages import pose_dict
 from ionet.core.registry import ModelRegistry
 from ionet.core.resample import grid_samples

@@ -20,9 +20,9 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from ionet.api.errors import ApiError, Code
+from ionet.api.jobs import process
+from ionet.api.jobs.process import Answer
 from ionet.api.logs import log_config
-from ionet.api.rest import job_process
-from ionet.api.rest.job_process import Answer
 from ionet.api.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -49,13 +49,13 @@ class RestPool:
             s.rest_workers,
             # spawn: a fork would copy the server's threads, sockets and onnxruntime sessions.
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=job_process.init,
+            initializer=process.init,
             initargs=(s.models, s.precision, s.intra_threads, log_config(s)),
         )
         self._executor = executor
         try:
             # One ping per worker, all at once: each submit finding no idle worker spawns one.
-            pings = [executor.submit(job_process.ping) for _ in range(s.rest_workers)]
+            pings = [executor.submit(process.ping) for _ in range(s.rest_workers)]
             pids = {f.result() for f in pings}
         except Exception as err:
             log.exception("starting REST workers failed")
@@ -73,14 +73,12 @@ class RestPool:
     ) -> Answer:
         """A trajectory computed by a worker; raises `ApiError` for a refused request."""
         limit = self.settings.max_rest_samples
-        answer: Answer = await self.run(
-            job_process.compute, body, content_type, query, limit, model
-        )
+        answer: Answer = await self.run(process.compute, body, content_type, query, limit, model)
         return answer
 
     async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
         """`fn(*args)` in a worker (a module-level function, its answer pickled back), at most
-        IONET_REST_CONCURRENCY at a time; a `job_process.Refusal` answer is raised as ApiError."""
+        IONET_REST_CONCURRENCY at a time; a `process.Refusal` answer is raised as ApiError."""
         if not self.ready:
             raise ApiError(Code.NOT_READY, self.failure or "REST workers starting")
         if self._slots.locked() and self._waiting >= self.settings.rest_queue:
@@ -111,7 +109,7 @@ class RestPool:
             raise ApiError(Code.INTERNAL, "the REST worker died; see the server log") from None
         finally:
             self._slots.release()
-        if isinstance(out, job_process.Refusal):
+        if isinstance(out, process.Refusal):
             raise ApiError(out.code, out.message)
         return out
 
