@@ -63,7 +63,8 @@ TRANSPORTS = (
     "ionet.api.app", "ionet.api.page", "ionet.api.command",
 )  # fmt: skip
 BELOW_TRANSPORTS = (
-    "service.py", "sessions", "wire", "batching", "jobs", "errors.py", "drops.py",
+    "service.py", "stream_face.py", "sessions", "wire", "batching", "jobs", "errors.py",
+    "drops.py",
 )  # fmt: skip
 
 

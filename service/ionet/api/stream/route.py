@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import logging
 import time
 from collections.abc import Callable
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from starlette.types import Message
 
+from ionet.api import stream_face
 from ionet.api.auth import Scope, authorized
 from ionet.api.errors import ApiError, Code
 from ionet.api.errors_ws import refuse
@@ -19,25 +19,16 @@ from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.session import Session
 from ionet.api.wire.protocol import (
-    End,
-    FixMessage,
     FrameError,
-    Hello,
-    Imu,
-    NewSegment,
-    SetAttachment,
     device_id_error,
     parse_binary,
     parse_text,
 )
 from ionet.api.wire.protocol import Message as ClientMessage
 
-log = logging.getLogger(__name__)
 router = APIRouter()
 # How long a closing connection may take to flush what is queued before it is cut.
 FLUSH_TIMEOUT_S = 10.0
-
-HELLO_FIRST = "a hello is only allowed as the first frame"
 
 
 async def _send(ws: WebSocket, outbox: Outbox, metrics: Metrics) -> None:
@@ -59,7 +50,7 @@ async def _send(ws: WebSocket, outbox: Outbox, metrics: Metrics) -> None:
 
 
 async def _handle(session: Session, service: Service, message: Message) -> None:
-    """Act on one client frame; errors are reported or end the session, never raised."""
+    """One WebSocket frame: refused by size, parsed, then through the stream face."""
     if session.outbox.closing or session.draining:
         return  # past the checkpoint the client resumes from: it resends these samples
     data, text = message.get("bytes"), message.get("text")
@@ -76,39 +67,8 @@ async def _handle(session: Session, service: Service, message: Message) -> None:
     try:
         msg = parse_binary(data) if data is not None else parse_text(text or "")
     except FrameError as err:
-        if err.code is Code.BAD_HELLO:
-            session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST) if session.started else err)
-            return
-        msg = err  # reported once the session has started, as any other frame is handled
-    if isinstance(msg, Hello):
-        if session.started:
-            session.fail(ApiError(Code.HELLO_AFTER_START, HELLO_FIRST))
-            return
-        state = await service.load_state(session.device_id) if msg.resume else None
-        if state is not None:
-            try:
-                return session.resume(state, service.ready_info)
-            except (KeyError, TypeError, ValueError) as err:
-                log.warning("device %s: checkpoint unusable: %r", session.device_id, err)
-        try:
-            session.start(msg, service.ready_info)
-        except ApiError as err:
-            session.fail(err)
-        return
-    if not session.started:  # a stream without a hello runs on the defaults
-        session.start(None, service.ready_info)
-    if isinstance(msg, FrameError):
-        session.report(msg)
-    elif isinstance(msg, Imu):
-        await session.push(msg)
-    elif isinstance(msg, SetAttachment):
-        session.set_attachment(msg.value)
-    elif isinstance(msg, NewSegment):
-        session.new_segment()
-    elif isinstance(msg, FixMessage):
-        session.add_fix(msg.as_fix())
-    elif isinstance(msg, End):
-        await session.finish()
+        msg = err
+    await stream_face.handle(session, service, msg)
 
 
 async def _receive(
@@ -172,11 +132,12 @@ async def _stream(ws: WebSocket, service: Service, opened: Callable[[], None]) -
         return await refuse(ws, metrics, refused)
     if not await authorized(ws, Scope.STREAM, device_id):
         return
-    refusal = service.refusal(device_id, ws.client.host if ws.client else "")
-    if refusal is not None:
-        return await refuse(ws, metrics, refusal)
-
-    session = await service.open_session(device_id, ws.client.host if ws.client else "")
+    try:
+        session = await stream_face.open_stream(
+            service, device_id, ws.client.host if ws.client else ""
+        )
+    except ApiError as err:
+        return await refuse(ws, metrics, err)
     sender = asyncio.create_task(_send(ws, session.outbox, metrics))
     idle_s = service.settings.idle_timeout_s
     watchdog = asyncio.create_task(_close_when_idle(session, idle_s)) if idle_s else None
