@@ -128,6 +128,35 @@ def test_rest_equals_ionet_evaluate(server: Server, real_samples: np.ndarray) ->
     assert float(np.abs(r - e).max()) <= 1e-6
 
 
+def test_an_outlier_fix_is_told_at_once_and_the_poses_are_rests(server: Server) -> None:
+    """A fix hundreds of metres off the track is rejected by the filter's gate: the stream
+    says so with `fix_rejected` while it goes on, counts it, and its poses are REST's."""
+    samples = walk("handheld", 60.0, seed=4)
+    plain = server.post("/v1/trajectory", json={"samples": samples.tolist()}).json()["poses"]
+    fixes = [
+        {"t": 1.0, "x": 100.0, "y": 200.0, "sigma_m": 1.0},
+        {"t": 30.0, "x": 100.0 + plain[290]["x"], "y": 200.0 + plain[290]["y"], "sigma_m": 1.0},
+        {"t": 45.0, "x": 900.0, "y": 200.0, "sigma_m": 1.0},
+    ]
+    rest = server.post("/v1/trajectory", json={"samples": samples.tolist(), "fixes": fixes}).json()
+    assert rest["fixes_rejected"] == 1
+
+    async def go() -> list[dict]:
+        client = await connect(server.ws, "outlier-dev")
+        for f in fixes:
+            await client.send_fix(f["t"], f["x"], f["y"], f["sigma_m"])
+        for lo in range(0, len(samples), 10):
+            await client.send(samples[lo : lo + 10])
+        await client.end()
+        return [dict(msg) async for msg in client]
+
+    got = asyncio.run(go())
+    assert [m["code"] for m in got if m["type"] == "error"] == ["fix_rejected"]
+    (end,) = [m for m in got if m["type"] == "end"]
+    assert end["counters"]["fixes_rejected"] == 1 and end["counters"]["fixes_used"] == 2
+    assert [m for m in got if m["type"] == "pose"] == [{"type": "pose", **p} for p in rest["poses"]]
+
+
 def test_fixes_stream_as_rest_gives_them(server: Server) -> None:
     """Fixes sent on the stream at random frame boundaries, each before its time's samples,
     give REST's poses for the same fixes, covariance and frame included."""

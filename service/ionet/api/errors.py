@@ -24,6 +24,7 @@ class Code(StrEnum):
     SPARSE_GAP = "sparse_gap"
     OUT_OF_RANGE = "out_of_range"
     BAD_FIX = "bad_fix"
+    FIX_REJECTED = "fix_rejected"
     # End a stream.
     BAD_DEVICE_ID = "bad_device_id"
     BAD_HELLO = "bad_hello"
@@ -84,6 +85,7 @@ TABLE: dict[Code, ErrorRow] = {
     Code.SPARSE_GAP: _BAD_INPUT,
     Code.OUT_OF_RANGE: _BAD_INPUT,
     Code.BAD_FIX: _BAD_VALUE,
+    Code.FIX_REJECTED: _BAD_VALUE,
     Code.BAD_DEVICE_ID: _BAD_INPUT,
     # 1003 and 1009 name these more precisely than 1008, and clients treat them as fatal.
     Code.BAD_HELLO: ErrorRow(s.HTTP_422_UNPROCESSABLE_CONTENT, s.WS_1003_UNSUPPORTED_DATA),

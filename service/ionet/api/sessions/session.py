@@ -117,6 +117,7 @@ class Session:
         self._completer: asyncio.Task[None] | None = None
         # Called with each batch of poses, in order (the device's pose log and watchers).
         self.listeners: list[Callable[[list[Pose]], None]] = []
+        self._rejected = 0  # fixes the filter's gate rejected, as the client has been told
         # Called with each error message the session goes on after (a feed keeps them).
         self.error_listeners: list[Callable[[dict[str, Any]], None]] = []
 
@@ -147,6 +148,7 @@ class Session:
             Pose(**{**p, "cov": tuple(p.get("cov", (0.0, 0.0, 0.0)))}) for p in state["unsent"]
         ]
         self.tracker = tracker
+        self._rejected = tracker.filter.rejected  # told before the checkpoint
         self.outbox.dropped = int(state["dropped_poses"])
         self.outbox.put_control(messages.resumed(self.id, info, state["resume_t"]))
         if tracker.anchor is not None:  # told again: the client may not have kept it
@@ -206,6 +208,19 @@ class Session:
             return
         if anchored is None and self.tracker.anchor is not None:
             self.outbox.put_control(messages.frame_anchor(self.tracker.anchor))
+        self._tell_rejected()  # a late fix is tried at once
+
+    def _tell_rejected(self) -> None:
+        """Report the fixes the filter's gate rejected since the last report: an app that
+        placed one learns at once that it was not used."""
+        assert self.tracker is not None
+        if (rejected := self.tracker.filter.rejected) > self._rejected:
+            n, self._rejected = rejected - self._rejected, rejected
+            what = f"{n} fix(es) beyond the filter's gate (an outlier against the track): not used"
+            try:
+                self.report(ApiError(Code.FIX_REJECTED, what))
+            except ApiError as err:  # `overloaded`: the client reads none of its messages
+                self.fail(err)
 
     def new_segment(self) -> None:
         """The next sample starts a new segment (the pose carries on), whatever its time."""
@@ -286,6 +301,7 @@ class Session:
                         [await futures[0]] if len(futures) == 1 else await asyncio.gather(*futures)
                     )
                     poses = self.tracker.complete(item.jobs, np.stack(out))
+                    self._tell_rejected()
                     if not all(isfinite(p.x) and isfinite(p.y) and isfinite(p.psi) for p in poses):
                         raise FloatingPointError("a non-finite pose")  # never sent: not JSON
                 finally:
