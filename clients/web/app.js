@@ -195,8 +195,8 @@ function onClosed() {
 
 function onMessage(msg) {
   if (msg.type === "ready") {
-    log(`ready: session ${msg.session}; models ` +
-        (msg.models || []).map((m) => `${m.attachment}→${m.model}`).join(", "));
+    log(`ready: session ${msg.session}` + (msg.resumed ? ` resumed after t = ${msg.resume_t}` : "") +
+        "; models " + (msg.models || []).map((m) => `${m.attachment}→${m.model}`).join(", "));
     if (state.source === "csv" && !state.startedAt) {
       state.startedAt = performance.now();
       pumpCsv(0);

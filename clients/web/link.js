@@ -1,5 +1,8 @@
 // A /v1/stream connection that outlives the socket: rows are queued while it is down, and it
-// reconnects with exponential back-off, resuming the track from the last pose.
+// reconnects with exponential back-off and resumes the session from its last checkpoint
+// (protocol.md, Resume): the rows sent after the checkpoint's resume_t go again, and the poses
+// given twice are shown once. Where the service has no checkpoint, a new session starts from
+// the last pose.
 "use strict";
 
 const BACKOFF_MS = [500, 1000, 2000, 4000, 8000, 10000];
@@ -8,6 +11,7 @@ const BACKOFF_MS = [500, 1000, 2000, 4000, 8000, 10000];
 const FATAL_CLOSES = new Set([1003, 1008, 1009]);
 const FLUSH_MS = 100;         // rows wait at most this long for a frame
 const OFFLINE_ROWS = 60 * 100; // a minute of samples kept while disconnected
+const KEPT_ROWS = 10 * 100;    // sent rows kept to resend after a resume (checkpoints: 3 s)
 
 // ws(s)://host/path?device_id=…[&token=…]: browsers cannot set headers on a WebSocket, so a
 // token goes in the query (the service keeps it out of its logs).
@@ -36,6 +40,9 @@ class Link {
   constructor(url, device, token, attachment, frameSize, on) {
     Object.assign(this, { url, device, token, attachment, frameSize, on });
     this.queue = [];
+    this.kept = [];    // the last rows sent, for a resume
+    this.resend = [];  // rows after a resume's resume_t, sent again before the queue
+    this.lastT = -Infinity;  // the last pose's time: poses repeated after a resume are skipped
     this.seq = 0;
     this.ws = null;
     this.ready = false;
@@ -56,17 +63,24 @@ class Link {
     this.ready = false;
     this.on.status(this.reconnects ? "reconnecting" : "connecting");
     ws.onopen = () => ws.send(JSON.stringify({ type: "hello", attachment: this.attachment,
-                                               initial: this.last }));
+                                               initial: this.last, resume: this.reconnects > 0 }));
     ws.onmessage = (ev) => {
       const msg = JSON.parse(ev.data);
       if (msg.type === "ready") {
         this.ready = true;
         this.attempt = 0;
         this.seq = 0;
+        // Resumed: what the checkpoint does not cover goes again; else the new session
+        // starts from the last pose and nothing sent before is wanted.
+        const after = msg.resumed ? (msg.resume_t ?? -Infinity) : Infinity;
+        this.resend = this.kept.filter((row) => row[0] > after);
+        this.kept = [];
         this.on.status(this.ending ? "draining" : "streaming");
         this.flush(true);
         if (this.ending) ws.send(JSON.stringify({ type: "end" }));
       } else if (msg.type === "pose") {
+        if (msg.t <= this.lastT) return;  // given before the resume
+        this.lastT = msg.t;
         this.last = { x: msg.x, y: msg.y, psi: msg.psi };
       }
       this.on.message(msg);
@@ -105,11 +119,18 @@ class Link {
 
   flush(all) {
     if (!this.ready || !this.ws) return;
+    while (this.resend.length) this.send(this.resend.splice(0, this.frameSize));
     while (this.queue.length >= this.frameSize || (all && this.queue.length)) {
       const rows = this.queue.splice(0, Math.min(this.frameSize, this.queue.length));
-      this.ws.send(binaryFrame(this.seq++, rows));
+      this.send(rows);
       this.on.sent(rows);
     }
+  }
+
+  send(rows) {
+    this.ws.send(binaryFrame(this.seq++, rows));
+    this.kept.push(...rows);
+    if (this.kept.length > KEPT_ROWS) this.kept.splice(0, this.kept.length - KEPT_ROWS);
   }
 
   setAttachment(value) {

@@ -272,10 +272,14 @@ def test_phone_page_reconnects_and_carries_on(tmp_path: Path) -> None:
         got = asyncio.run(dropped_walk(devtools, base, events))
     assert "connection closed: 4000" in got["log"], got["log"]
     assert got["log"].count("ready: session") == 2, got["log"]
+    # The second connection resumed the session from its checkpoint (the rows after it sent
+    # again), so the track is the one an unbroken stream gives: continuous, no pose twice.
+    assert got["log"].count(" resumed after t = ") == 1, got["log"]
     assert got["status"].startswith("closed (1000"), got["log"]
+    times = np.array([p["t"] for p in got["poses"]])
+    assert (np.diff(times) > 0).all()
     xy = np.array([[p["x"], p["y"]] for p in got["poses"]])
     assert len(xy) > got["before"] + 10
-    # The new session starts from the last pose (hello's initial): the track is continuous.
     assert float(np.linalg.norm(np.diff(xy, axis=0), axis=1).max()) < 0.5
 
 
