@@ -236,6 +236,19 @@ def test_chromium_rotation_rate_alpha_is_about_x(tmp_path: Path) -> None:
     np.testing.assert_allclose(rows[:, 4:7], [[0.1, 0.2, 0.3]] * len(rows), atol=0.1 * np.pi / 180)
 
 
+async def checkpoint_saved(base: str, timeout_s: float = 30.0) -> None:
+    """Wait until the service has saved a stream's checkpoint (its metrics say so)."""
+    saved = 'ionet_checkpoints_total{result="saved"} '
+    deadline = asyncio.get_running_loop().time() + timeout_s
+    async with httpx.AsyncClient(base_url=base, trust_env=False, timeout=10) as http:
+        while True:
+            lines = (await http.get("/metrics")).text.splitlines()
+            if any(line.startswith(saved) and float(line.split()[-1]) >= 1 for line in lines):
+                return
+            assert asyncio.get_running_loop().time() < deadline, "no checkpoint saved"
+            await asyncio.sleep(0.1)
+
+
 async def dropped_walk(devtools: str, base: str, events: list[list[float]]) -> dict[str, Any]:
     from websockets.asyncio.client import connect
 
@@ -245,6 +258,7 @@ async def dropped_walk(devtools: str, base: str, events: list[list[float]]) -> d
         await dt.js(FEED + "document.getElementById('device').value = 'phone-drop';")
         await dt.js(start_and_feed(events))
         await dt.wait_for("state.poses.length >= 10", 30)
+        await checkpoint_saved(base)  # so that the reconnect has a checkpoint to resume from
         before = await dt.js("state.poses.length")
         await dt.js("state.link.ws.close(4000, 'network lost')")  # as a dropped connection
         await dt.wait_for(
