@@ -97,9 +97,12 @@ def at_service_settings(sources: list[tuple[str, np.ndarray]], settings: Setting
 
     log("measuring the inference-only ceiling (no server running)")
     ceiling = measure(
-        sample_windows(sources), settings.models, settings.precision,
-        settings.intra_threads, settings.batch_size,
-    )  # fmt: skip
+        sample_windows(sources),
+        settings.models,
+        settings.precision,
+        settings.intra_threads,
+        settings.batch_size,
+    )
     for m, w in ceiling.model_wps.items():
         log(f"  {m}: {w:.0f} windows/s at batch {ceiling.batch} = {w / 10:.0f} devices")
     if ceiling.classifier_wps:
@@ -135,8 +138,10 @@ def main(argv: list[str] | None = None) -> int:
 
         args.model = next(iter(ModelRegistry.load(args.models).defaults.values()))
     names = args.model.split(",")
-    print(f"windows/s on one thread ({args.intra_threads} intra-op), {os.cpu_count()} CPUs, "
-          f"{platform.processor() or platform.machine()}; devices = windows/s / 10\n")  # fmt: skip
+    print(
+        f"windows/s on one thread ({args.intra_threads} intra-op), {os.cpu_count()} CPUs, "
+        f"{platform.processor() or platform.machine()}; devices = windows/s / 10\n"
+    )
     print("| model | precision | " + " | ".join(f"B={b}" for b in batches) + " |")
     print("|---|---|" + "---:|" * len(batches))
     rows: dict[tuple[str, str], list[float]] = {}

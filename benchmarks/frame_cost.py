@@ -62,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     per_frame = stream_s / frames * 1e6
     print("| path | CPU s | us per 10 samples | ratio to batch |")
     print("|---|---:|---:|---:|")
-    print(f"| streamed, 10-sample frames | {stream_s:.2f} | {per_frame:.0f} | "
-          f"{stream_s / batch_s:.1f} |")  # fmt: skip
+    print(
+        f"| streamed, 10-sample frames | {stream_s:.2f} | {per_frame:.0f} | "
+        f"{stream_s / batch_s:.1f} |"
+    )
     print(f"| one batch per device | {batch_s:.2f} | {batch_s / frames * 1e6:.0f} | 1.0 |")
     print(f"\n100 real-time devices send 1000 frames/s: {per_frame / 1e3:.2f} of a core here.")
     return 0

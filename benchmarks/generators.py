@@ -15,12 +15,16 @@ from benchmarks.processes import ROOT
 def device_specs(n: int, n_sources: int, procs: int, g: int) -> list[dict]:
     """Generator `g`'s share of the N real-time devices (every `procs`-th one)."""
     return [
-        {"id": f"bench-{n}-{i}", "source": i % n_sources,
-         # Golden-ratio phases: any first k devices (those admitted) are spread evenly.
-         "offset": (i // n_sources) * 997 + 50 * i, "phase": (i * 0.6180339887) % 1 * 0.1,
-         "clock_s": 13.7 * i}
+        {
+            "id": f"bench-{n}-{i}",
+            "source": i % n_sources,
+            # Golden-ratio phases: any first k devices (those admitted) are spread evenly.
+            "offset": (i // n_sources) * 997 + 50 * i,
+            "phase": (i * 0.6180339887) % 1 * 0.1,
+            "clock_s": 13.7 * i,
+        }
         for i in range(g, n, procs)
-    ]  # fmt: skip
+    ]
 
 
 def launch(
@@ -43,17 +47,25 @@ def launch(
         if g == 0:
             devs += extra or []
         cfg = {
-            "url": ws_url, "sources": str(sources_npz), "devices": devs, "t0": t0,
+            "url": ws_url,
+            "sources": str(sources_npz),
+            "devices": devs,
+            "t0": t0,
             "attacks": attacks if g == 0 and attacks else [],
-            "warmup_s": args.warmup, "measure_s": args.measure, "attachment": args.attachment,
+            "warmup_s": args.warmup,
+            "measure_s": args.measure,
+            "attachment": args.attachment,
             "result": str(work / f"gen-{n}-{g}.json"),
-        }  # fmt: skip
+        }
         cfg_path = work / f"gen-{n}-{g}.config.json"
         cfg_path.write_text(json.dumps(cfg))
-        gens.append(subprocess.Popen(
-            [sys.executable, "-m", "benchmarks.loadgen", str(cfg_path)], cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-        ))  # fmt: skip
+        gens.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "benchmarks.loadgen", str(cfg_path)],
+                cwd=ROOT,
+                stdin=subprocess.DEVNULL,
+            )
+        )
     return gens
 
 

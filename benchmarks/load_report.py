@@ -93,8 +93,9 @@ def plot(steps: list[Step], path: Path, p99_budget: float, min_rate: float) -> N
     ax2.set_ylabel("poses / s per device")
     ax2.set_xlabel("devices streaming (N)")
     ax3 = ax2.twinx()
-    ax3.plot(n, [s.server_cpu for s in steps], color="black", alpha=0.5, ls=":",
-             label="server CPU %")  # fmt: skip
+    ax3.plot(
+        n, [s.server_cpu for s in steps], color="black", alpha=0.5, ls=":", label="server CPU %"
+    )
     ax3.set_ylabel("server CPU [% of one core]")
     ax2.legend(loc="lower left", fontsize=8)
     ax3.legend(loc="lower right", fontsize=8)

@@ -102,9 +102,14 @@ async def _connect(url: str):  # type: ignore[no-untyped-def]
     from websockets.asyncio.client import connect
 
     return await connect(
-        url, compression=None, proxy=None, open_timeout=30, ping_interval=None,
-        close_timeout=5, max_queue=None,
-    )  # fmt: skip
+        url,
+        compression=None,
+        proxy=None,
+        open_timeout=30,
+        ping_interval=None,
+        close_timeout=5,
+        max_queue=None,
+    )
 
 
 async def _open(url: str, dev: Device, hello: dict, gate: asyncio.Semaphore) -> None:
@@ -192,13 +197,20 @@ async def run(config: dict) -> dict:
         src = srcs[spec["source"] % len(srcs)]
         speed = float(spec.get("speed", 1.0))
         n = int(n_frames * speed)
-        devices.append(Device(
-            # Phones' clocks differ: each device starts at a time of its own.
-            spec["id"], device_records(src, int(spec["offset"]), n * FRAME,
-                                       DEVICE_T0 + float(spec.get("clock_s", 0.0))),
-            float(spec["phase"]), np.full(n, np.nan), np.full(n, np.nan), speed=speed,
-            tag=spec.get("tag", "device"),
-        ))  # fmt: skip
+        devices.append(
+            Device(
+                # Phones' clocks differ: each device starts at a time of its own.
+                spec["id"],
+                device_records(
+                    src, int(spec["offset"]), n * FRAME, DEVICE_T0 + float(spec.get("clock_s", 0.0))
+                ),
+                float(spec["phase"]),
+                np.full(n, np.nan),
+                np.full(n, np.nan),
+                speed=speed,
+                tag=spec.get("tag", "device"),
+            )
+        )
         devices[-1].blob = frame_blob(devices[-1].records)
     hello = {"type": "hello", "attachment": config.get("attachment", "auto")}
     gate = asyncio.Semaphore(32)
@@ -210,16 +222,20 @@ async def run(config: dict) -> dict:
     fast = [asyncio.create_task(_send_fast(d, t0, len(d.sent))) for d in devices if d.speed != 1]
     attacked: dict = {}
     until = t0 + warmup + measure
-    attacks = [asyncio.create_task(_attack(config["url"], a, t0, until, attacked))
-               for a in config.get("attacks", [])]  # fmt: skip
+    attacks = [
+        asyncio.create_task(_attack(config["url"], a, t0, until, attacked))
+        for a in config.get("attacks", [])
+    ]
     lag = await _send_all(devices, t0, n_frames)
     for task in fast:
         task.cancel()
     if attacks:
         await asyncio.wait(attacks, timeout=10)
     await asyncio.sleep(1.0)  # the last poses
-    await asyncio.gather(*(d.ws.close() for d in devices if d.ws is not None),  # type: ignore[attr-defined]
-                         return_exceptions=True)  # fmt: skip
+    await asyncio.gather(
+        *(d.ws.close() for d in devices if d.ws is not None),  # type: ignore[attr-defined]
+        return_exceptions=True,
+    )
     await asyncio.wait(receivers, timeout=10)
 
     lo, hi = t0 + warmup, t0 + warmup + measure

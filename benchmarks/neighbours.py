@@ -81,8 +81,19 @@ class Redis:
         if exe is None:
             raise SystemExit("redis-server is not installed (apt-get install redis-server)")
         self.port = free_port()
-        self.cmd = [exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-                    "--appendonly", "no", "--dir", str(workdir)]  # fmt: skip
+        self.cmd = [
+            exe,
+            "--port",
+            str(self.port),
+            "--bind",
+            "127.0.0.1",
+            "--save",
+            "",
+            "--appendonly",
+            "no",
+            "--dir",
+            str(workdir),
+        ]
         self.url = f"redis://127.0.0.1:{self.port}/0"
         self.proc = self._start()
 
@@ -209,8 +220,12 @@ def payload_of(ns: np.ndarray, rows: np.ndarray) -> list[dict]:
 def push_body(megabytes: float) -> bytes:
     """One Sensor Logger push of about `megabytes`."""
     ns, rows = pushed_rows(megabytes * 35.0, seed=6)  # ~29 KB of entries per second
-    push = {"messageId": 1, "sessionId": "big", "deviceId": "pusher",
-            "payload": payload_of(ns, rows)}  # fmt: skip
+    push = {
+        "messageId": 1,
+        "sessionId": "big",
+        "deviceId": "pusher",
+        "payload": payload_of(ns, rows),
+    }
     return json.dumps(push).encode()
 
 
@@ -222,8 +237,12 @@ def push_backlog(base: str, seconds: float, extra: dict) -> None:
     answers: dict[int, int] = {}
     with httpx.Client(base_url=base, trust_env=False, timeout=60) as http:
         for i, lo in enumerate(range(0, len(ns), 100)):
-            body = {"messageId": i, "sessionId": "backlog", "deviceId": "backlog",
-                    "payload": payload_of(ns[lo : lo + 100], rows[lo : lo + 100])}  # fmt: skip
+            body = {
+                "messageId": i,
+                "sessionId": "backlog",
+                "deviceId": "backlog",
+                "payload": payload_of(ns[lo : lo + 100], rows[lo : lo + 100]),
+            }
             while (r := http.post("/v1/ingest/sensor-logger", json=body)).status_code == 503:
                 answers[503] = answers.get(503, 0) + 1
                 time.sleep(float(r.headers["Retry-After"]))
@@ -280,8 +299,9 @@ def neighbour(name: str, server: Server, redis: Redis | None, extra: dict) -> No
     elif name == "push":
         body = extra.pop("body")
         extra["push_mb"] = round(len(body) / 1e6, 1)
-        r = httpx.post(f"{base}/v1/ingest/sensor-logger", content=body, timeout=120,
-                       trust_env=False)  # fmt: skip
+        r = httpx.post(
+            f"{base}/v1/ingest/sensor-logger", content=body, timeout=120, trust_env=False
+        )
         extra["push_status"] = r.status_code
     elif name == "json":
         frame = json_frame_of(MIB - 1024)
@@ -325,14 +345,18 @@ def passed(name: str, p99: float, closed: int, stall: float, extra: dict) -> boo
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| scenario | devices p99 / max ms | closed | lost | loop stall max ms "
-             "| measured | pass |", "|---|---:|---:|---:|---:|---|:---:|"]  # fmt: skip
+    lines = [
+        "| scenario | devices p99 / max ms | closed | lost | loop stall max ms | measured | pass |",
+        "|---|---:|---:|---:|---:|---|:---:|",
+    ]
     for r in rows:
         s = r["step"]
         extra = ", ".join(f"{k} {v}" for k, v in r["extra"].items())
-        lines.append(f"| {r['name']} | {s['p99_ms']:.1f} / {s['max_ms']:.1f} | {s['closed']} "
-                     f"| {s['lost']} | {r['stall_ms']:.1f} | {extra} "
-                     f"| {'yes' if r['passed'] else 'no'} |")  # fmt: skip
+        lines.append(
+            f"| {r['name']} | {s['p99_ms']:.1f} / {s['max_ms']:.1f} | {s['closed']} "
+            f"| {s['lost']} | {r['stall_ms']:.1f} | {extra} "
+            f"| {'yes' if r['passed'] else 'no'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -354,14 +378,19 @@ def run_scenario(
         timer.join()
     stall = probe.max_ms
     ok = passed(name, step.p99_ms, step.closed, stall, extra)
-    log(f"{name}: p99 {step.p99_ms:.1f} ms, stall {stall:.1f} ms, {extra}: "
-        f"{'PASS' if ok else 'FAIL'}")  # fmt: skip
+    log(
+        f"{name}: p99 {step.p99_ms:.1f} ms, stall {stall:.1f} ms, {extra}: "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
     return {"name": name, "step": asdict(step), "stall_ms": stall, "extra": extra, "passed": ok}
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.neighbours", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.neighbours",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
     p.add_argument("--warmup", type=float, default=6.0, help="seconds before measuring (6)")
     p.add_argument("--measure", type=float, default=30.0, help="seconds measured (30)")

@@ -57,12 +57,20 @@ def scenario(name: str, capacity: int, offered: int | None) -> dict:
         n = offered or 2 * capacity
         return {"devices": n, "extra": [], "attacks": [], "p99_ms": 100.0}
     if name == "flood":
-        fast = {"id": "flood", "source": 0, "offset": 7, "phase": 0.05, "speed": 10.0,
-                "tag": "fast"}  # fmt: skip
+        fast = {
+            "id": "flood",
+            "source": 0,
+            "offset": 7,
+            "phase": 0.05,
+            "speed": 10.0,
+            "tag": "fast",
+        }
         return {"devices": 50, "extra": [fast], "attacks": [], "p99_ms": 50.0}
     frames = hostile_frames()
-    attacks = [{"id": f"attack-{k}", "at_s": 2.0 + 4 * i, "frame": f.hex()}
-               for i, (k, f) in enumerate(frames.items())]  # fmt: skip
+    attacks = [
+        {"id": f"attack-{k}", "at_s": 2.0 + 4 * i, "frame": f.hex()}
+        for i, (k, f) in enumerate(frames.items())
+    ]
     return {"devices": 20, "extra": [], "attacks": attacks, "p99_ms": 100.0}
 
 
@@ -101,8 +109,11 @@ def verdict(name: str, bars: dict, step: Step, rss_after: float, capacity: int) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.overload", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.overload",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--only", default=",".join(SCENARIOS), help="comma-separated scenarios")
     p.add_argument("--offered", type=int, help="devices of `capacity` (default 2 x capacity)")
     p.add_argument("--warmup", type=float, default=6.0, help="seconds before measuring (6)")
@@ -111,8 +122,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
     p.add_argument("--replicas", type=int, default=1, help="as benchmarks.stream_load's (1)")
     args = p.parse_args(argv)
-    base = parse_args(["--warmup", str(args.warmup), "--measure", str(args.measure),
-                       "--replicas", str(args.replicas)])  # fmt: skip
+    base = parse_args(
+        [
+            "--warmup",
+            str(args.warmup),
+            "--measure",
+            str(args.measure),
+            "--replicas",
+            str(args.replicas),
+        ]
+    )
     base.data, base.no_ceiling = args.data, True
     base.admit_load = None  # the service's own admission, by measured load
     out = args.out or ROOT / "out" / "benchmarks" / time.strftime("overload-%Y%m%d-%H%M%S")
@@ -130,15 +149,30 @@ def main(argv: list[str] | None = None) -> int:
                 bars = scenario(name, capacity, args.offered)
                 base.p99_ms = bars["p99_ms"]
                 log(f"{name}: {bars['devices']} real-time devices, capacity {capacity}")
-                step = run_step(base, server, npz, len(sources), bars["devices"], work,
-                                None, extra=bars["extra"], attacks=bars["attacks"])  # fmt: skip
+                step = run_step(
+                    base,
+                    server,
+                    npz,
+                    len(sources),
+                    bars["devices"],
+                    work,
+                    None,
+                    extra=bars["extra"],
+                    attacks=bars["attacks"],
+                )
                 wait_idle(server)
                 time.sleep(2.0)
                 rss_after = server.rss_mb()
                 passed = verdict(name, bars, step, rss_after, capacity)
                 log(f"{name}: {'PASS' if passed else 'FAIL'} (RSS after {rss_after:.0f} MB)")
-                rows.append({"name": name, "step": asdict(step), "rss_after_mb": rss_after,
-                             "passed": passed})  # fmt: skip
+                rows.append(
+                    {
+                        "name": name,
+                        "step": asdict(step),
+                        "rss_after_mb": rss_after,
+                        "passed": passed,
+                    }
+                )
         return publish(out, rows, markdown(rows))
     finally:
         shutil.rmtree(work, ignore_errors=True)

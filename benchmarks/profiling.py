@@ -109,9 +109,13 @@ def summarize_collapsed(text: str, seconds: float, top: int = 20) -> str:
     expected = RATE_HZ * seconds
     # py-spy counts a thread whenever it is not idle, runnable-but-waiting-for-a-core
     # included: "threads active" can exceed the CPU the process got on a busy machine.
-    out = [f"{total} samples at {RATE_HZ} Hz over {seconds:.0f} s "
-           f"(= {total / expected:.2f} threads active on average)", "",
-           "| thread | threads active | share |", "|---|---:|---:|"]  # fmt: skip
+    out = [
+        f"{total} samples at {RATE_HZ} Hz over {seconds:.0f} s "
+        f"(= {total / expected:.2f} threads active on average)",
+        "",
+        "| thread | threads active | share |",
+        "|---|---:|---:|",
+    ]
     for name, c in threads.most_common():
         out.append(f"| {name} | {c / expected:.2f} | {100 * c / total:.1f} % |")
     out += ["", "| thread | component | share |", "|---|---|---:|"]
@@ -141,11 +145,26 @@ class PySpy(Profiler):
     def start(self, server: Any, seconds: float) -> None:
         self.seconds = seconds
         self.proc = subprocess.Popen(
-            [self.exe, "record", "--pid", str(server.pid), "--duration", f"{seconds:.0f}",
-             "--rate", str(RATE_HZ), "--format", "raw", "--threads", "--nonblocking",
-             "--output", str(self.raw), *self.extra],
-            stdout=subprocess.DEVNULL, stderr=(self.out / "py-spy.log").open("wb"),
-        )  # fmt: skip
+            [
+                self.exe,
+                "record",
+                "--pid",
+                str(server.pid),
+                "--duration",
+                f"{seconds:.0f}",
+                "--rate",
+                str(RATE_HZ),
+                "--format",
+                "raw",
+                "--threads",
+                "--nonblocking",
+                "--output",
+                str(self.raw),
+                *self.extra,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=(self.out / "py-spy.log").open("wb"),
+        )
 
     def wait(self) -> None:
         if self.proc is not None:
@@ -187,5 +206,7 @@ class CProfile(Profiler):
 
 
 PROFILERS: dict[str, type[Profiler]] = {
-    "py-spy": PySpy, "py-spy-gil": PySpyGil, "cprofile": CProfile,
-}  # fmt: skip
+    "py-spy": PySpy,
+    "py-spy-gil": PySpyGil,
+    "cprofile": CProfile,
+}

@@ -55,9 +55,12 @@ class Server:
 
 def server_env(args: argparse.Namespace) -> dict[str, str]:
     env = {"IONET_MAX_SESSIONS_PER_CLIENT": "100000"}  # every simulated phone is 127.0.0.1
-    for opt, var in (("precision", "IONET_PRECISION"), ("batch_size", "IONET_BATCH_SIZE"),
-                     ("deadline_ms", "IONET_BATCH_DEADLINE_MS"),
-                     ("intra_threads", "IONET_INTRA_THREADS")):  # fmt: skip
+    for opt, var in (
+        ("precision", "IONET_PRECISION"),
+        ("batch_size", "IONET_BATCH_SIZE"),
+        ("deadline_ms", "IONET_BATCH_DEADLINE_MS"),
+        ("intra_threads", "IONET_INTRA_THREADS"),
+    ):
         value = getattr(args, opt)
         if value is not None:
             env[var] = str(value)
@@ -93,13 +96,25 @@ def spawn(
 ) -> subprocess.Popen[bytes]:
     """`ionet serve` on HOST:`port` (run by `prefix`, e.g. a profiler, instead of this
     interpreter), its output in `log_path`, `env` over this process's."""
-    cmd = [*(prefix or [sys.executable]), "-m", "ionet.cli", "serve", "--host", HOST,
-           "--port", str(port)]  # fmt: skip
+    cmd = [
+        *(prefix or [sys.executable]),
+        "-m",
+        "ionet.cli",
+        "serve",
+        "--host",
+        HOST,
+        "--port",
+        str(port),
+    ]
     with log_path.open("ab" if append else "wb") as fh:
         return subprocess.Popen(
-            cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT,
+            cmd,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            cwd=ROOT,
             env={**os.environ, **env},
-        )  # fmt: skip
+        )
 
 
 def wait_ready(popen: subprocess.Popen[bytes], base: str, log_path: Path) -> None:

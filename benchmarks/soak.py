@@ -132,8 +132,9 @@ async def soak(args: argparse.Namespace, url: str, replicas: list[Replica]) -> l
     sources = [np.column_stack([w.t, w.imu]) for w in walks]
     until = time.monotonic() + 60 * args.minutes
     devices = [Device(f"soak-{i}") for i in range(args.devices)]
-    tasks = [asyncio.create_task(device(d, url, sources[i % 8], until))
-             for i, d in enumerate(devices)]  # fmt: skip
+    tasks = [
+        asyncio.create_task(device(d, url, sources[i % 8], until)) for i, d in enumerate(devices)
+    ]
     next_restart, turn = time.monotonic() + 60 * args.restart_every, 0
     while not all(t.done() for t in tasks):
         await asyncio.sleep(10.0 if time.monotonic() < until else 1.0)
@@ -154,31 +155,38 @@ async def soak(args: argparse.Namespace, url: str, replicas: list[Replica]) -> l
 def report(args: argparse.Namespace, devices: list[Device], replicas: list[Replica]) -> dict:
     lost = [d for d in devices if d.error or not d.ended or d.poses < d.strides - 1]
     return {
-        "devices": args.devices, "minutes": args.minutes, "restart_every_min": args.restart_every,
-        "replicas": len(replicas), "sessions_lost": len(lost),
+        "devices": args.devices,
+        "minutes": args.minutes,
+        "restart_every_min": args.restart_every,
+        "replicas": len(replicas),
+        "sessions_lost": len(lost),
         "lost": [asdict(d) for d in lost],
-        "poses": sum(d.poses for d in devices), "strides": sum(d.strides for d in devices),
+        "poses": sum(d.poses for d in devices),
+        "strides": sum(d.strides for d in devices),
         "reconnects": sum(d.reconnects for d in devices),
         "rss_growth_mb": [round(g, 1) for r in replicas for g in r.growth_mb],
-    }  # fmt: skip
+    }
 
 
 def markdown(result: dict) -> str:
     growth = ", ".join(f"{g:.1f}" for g in result["rss_growth_mb"]) or "n/a (lifetimes < 2 min)"
-    return "\n".join([
-        "| devices | minutes | restart every | sessions lost | poses / strides | reconnects "
-        "| RSS growth per replica lifetime [MB] |",
-        "|---|---|---|---|---|---|---|",
-        f"| {result['devices']} | {result['minutes']:g} | {result['restart_every_min']:g} min "
-        f"| {result['sessions_lost']} | {result['poses']} / {result['strides']} "
-        f"| {result['reconnects']} | {growth} |",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            "| devices | minutes | restart every | sessions lost | poses / strides | reconnects "
+            "| RSS growth per replica lifetime [MB] |",
+            "|---|---|---|---|---|---|---|",
+            f"| {result['devices']} | {result['minutes']:g} | {result['restart_every_min']:g} min "
+            f"| {result['sessions_lost']} | {result['poses']} / {result['strides']} "
+            f"| {result['reconnects']} | {growth} |",
+        ]
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     raw = argparse.RawDescriptionHelpFormatter
-    parser = argparse.ArgumentParser("python -m benchmarks.soak", description=__doc__,
-                                     formatter_class=raw)  # fmt: skip
+    parser = argparse.ArgumentParser(
+        "python -m benchmarks.soak", description=__doc__, formatter_class=raw
+    )
     parser.add_argument("--devices", type=int, default=50)
     parser.add_argument("--minutes", type=float, default=30.0)
     parser.add_argument("--restart-every", type=float, default=10.0, help="minutes")
@@ -187,25 +195,42 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     for exe in ("redis-server", "nginx"):
         if not (shutil.which(exe) or Path(f"/usr/sbin/{exe}").exists()):
-            print(f"soak: {exe} not found (apt-get install {exe.split('-')[0]}-server "
-                  "or nginx)", file=sys.stderr)  # fmt: skip
+            print(
+                f"soak: {exe} not found (apt-get install {exe.split('-')[0]}-server or nginx)",
+                file=sys.stderr,
+            )
             return 2
     # Absolute: nginx resolves a relative -c against its -p prefix.
     out = (args.out or ROOT / "out" / "benchmarks" / time.strftime("soak-%Y%m%d-%H%M%S")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     redis_port, front = free_port(), free_port()
-    redis_cmd = ["redis-server", "--port", str(redis_port), "--bind", HOST, "--save", "",
-                 "--appendonly", "no", "--dir", str(out)]  # fmt: skip
-    env = {"IONET_STATE_URL": f"redis://{HOST}:{redis_port}/0", "IONET_LOG_LEVEL": "warning",
-           "IONET_MAX_SESSIONS_PER_CLIENT": str(args.devices + 1)}  # fmt: skip
+    redis_cmd = [
+        "redis-server",
+        "--port",
+        str(redis_port),
+        "--bind",
+        HOST,
+        "--save",
+        "",
+        "--appendonly",
+        "no",
+        "--dir",
+        str(out),
+    ]
+    env = {
+        "IONET_STATE_URL": f"redis://{HOST}:{redis_port}/0",
+        "IONET_LOG_LEVEL": "warning",
+        "IONET_MAX_SESSIONS_PER_CLIENT": str(args.devices + 1),
+    }
     replicas = [Replica(free_port(), out / f"replica-{k}.log", env) for k in range(args.replicas)]
     nginx = shutil.which("nginx") or "/usr/sbin/nginx"
     conf = out / "nginx.conf"
     (out / "tmp").mkdir(exist_ok=True)
     conf.write_text(nginx_conf([f"{HOST}:{r.port}" for r in replicas], front, out))
-    with process(redis_cmd, out / "redis.log"), \
-            process([nginx, "-p", str(out), "-c", str(conf), "-g", "daemon off;"],
-                    out / "nginx.log"):  # fmt: skip
+    with (
+        process(redis_cmd, out / "redis.log"),
+        process([nginx, "-p", str(out), "-c", str(conf), "-g", "daemon off;"], out / "nginx.log"),
+    ):
         for r in replicas:
             r.start()
         try:

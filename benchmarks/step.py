@@ -62,16 +62,20 @@ def summarise(parts: list[dict]) -> dict:
     lat = np.array([x for part in parts for x in part["latencies"]]) * 1000.0
     pct = np.percentile(lat, [50, 95, 99]) if len(lat) else [math.nan] * 3
     return {
-        "devices": len(rates), "rate_min": min(rates, default=0.0),
+        "devices": len(rates),
+        "rate_min": min(rates, default=0.0),
         "rate_median": float(np.median(rates)) if rates else 0.0,
-        "p50_ms": float(pct[0]), "p95_ms": float(pct[1]), "p99_ms": float(pct[2]),
+        "p50_ms": float(pct[0]),
+        "p95_ms": float(pct[1]),
+        "p99_ms": float(pct[2]),
         "max_ms": float(lat.max()) if len(lat) else math.nan,
-        "lost": sum(p["lost"] for p in parts), "expected": sum(p["expected"] for p in parts),
+        "lost": sum(p["lost"] for p in parts),
+        "expected": sum(p["expected"] for p in parts),
         "closed": sum(p["closed"] for p in parts),
         "close_reasons": merge_counts(p["close_reasons"] for p in parts),
         "refused": merge_counts(p["refused"] for p in parts),
         "refused_after_max_s": max((p["refused_after_max"] for p in parts), default=0.0),
-    }  # fmt: skip
+    }
 
 
 def merge_counts(parts) -> dict[str, int]:
@@ -191,8 +195,10 @@ def _log_step(step: Step) -> None:
     if step.refused:
         log(f"  refused at admission: {step.refused} (slowest {step.refused_after_max_s:.2f} s)")
     for tag, fig in step.others.items():
-        log(f"  {tag}: {fig['devices']} device(s), p99 {fig['p99_ms']:.1f} ms, "
-            f"rate min {fig['rate_min']:.2f}")  # fmt: skip
+        log(
+            f"  {tag}: {fig['devices']} device(s), p99 {fig['p99_ms']:.1f} ms, "
+            f"rate min {fig['rate_min']:.2f}"
+        )
     if step.closed:
         log(f"  {step.closed} connection(s) closed early: {step.close_reasons}")
     if step.errors:

@@ -46,8 +46,11 @@ from benchmarks.step import Step, run_step
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.stream_load", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.stream_load",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--devices", help="comma-separated N to run (default: search)")
     p.add_argument("--start", type=int, default=25, help="first N of the search (25)")
     p.add_argument("--max-devices", type=int, default=400, help="search no further (400)")
@@ -57,22 +60,33 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--p99-ms", type=float, default=50.0, help="latency budget (50)")
     p.add_argument("--min-rate", type=float, default=9.5, help="poses/s every device needs")
     p.add_argument("--gen-procs", type=int, default=1, help="load-generator processes (1)")
-    p.add_argument("--replicas", type=int, default=1,
-                   help="ionet serve processes behind nginx (deploy/nginx/ionet.conf); 1: "
-                        "the one process, no nginx (1)")  # fmt: skip
+    p.add_argument(
+        "--replicas",
+        type=int,
+        default=1,
+        help="ionet serve processes behind nginx (deploy/nginx/ionet.conf); 1: "
+        "the one process, no nginx (1)",
+    )
     p.add_argument("--attachment", default="auto", help="hello attachment (auto)")
     p.add_argument("--precision", choices=["fp32", "int8"], help="IONET_PRECISION")
     p.add_argument("--batch-size", type=int, help="IONET_BATCH_SIZE")
     p.add_argument("--deadline-ms", type=float, help="IONET_BATCH_DEADLINE_MS")
     p.add_argument("--intra-threads", type=int, help="IONET_INTRA_THREADS")
     p.add_argument("--models", help="model directory (IONET_MODELS)")
-    p.add_argument("--admit-load", type=float, default=0.0,
-                   help="IONET_ADMIT_LOAD (default 0: every device offered is served)")  # fmt: skip
+    p.add_argument(
+        "--admit-load",
+        type=float,
+        default=0.0,
+        help="IONET_ADMIT_LOAD (default 0: every device offered is served)",
+    )
     p.add_argument("--data", type=Path, help="datasets folder (default ../shared/datasets)")
     p.add_argument("--out", type=Path, help="results folder (default out/benchmarks/<time>)")
     p.add_argument("--profile", choices=sorted(PROFILERS), help="profile one extra step")
-    p.add_argument("--profile-devices", type=int,
-                   help="N of the profiled step (default: the largest passing N)")  # fmt: skip
+    p.add_argument(
+        "--profile-devices",
+        type=int,
+        help="N of the profiled step (default: the largest passing N)",
+    )
     p.add_argument("--no-ceiling", action="store_true", help="skip the inference ceiling")
     return p.parse_args(argv)
 
@@ -104,13 +118,21 @@ def run(args: argparse.Namespace, work: Path) -> int:
     ceiling = None if args.no_ceiling else ceiling_mod.at_service_settings(sources, settings)
 
     meta = {
-        "data": kind, "sources": len(sources), "cpus": os.cpu_count(),
+        "data": kind,
+        "sources": len(sources),
+        "cpus": os.cpu_count(),
         "precision": ceiling.precision if ceiling else (settings.precision or "manifest"),
-        "batch_size": settings.batch_size, "deadline_ms": settings.batch_deadline_ms,
-        "intra_threads": settings.intra_threads, "attachment": args.attachment,
-        "warmup": args.warmup, "measure": args.measure, "gen_procs": args.gen_procs,
-        "p99_ms": args.p99_ms, "min_rate": args.min_rate, "background_cpu": background,
-    }  # fmt: skip
+        "batch_size": settings.batch_size,
+        "deadline_ms": settings.batch_deadline_ms,
+        "intra_threads": settings.intra_threads,
+        "attachment": args.attachment,
+        "warmup": args.warmup,
+        "measure": args.measure,
+        "gen_procs": args.gen_procs,
+        "p99_ms": args.p99_ms,
+        "min_rate": args.min_rate,
+        "background_cpu": background,
+    }
     with start_server(args, out) as server:
 
         def one(n: int) -> Step:
@@ -124,9 +146,16 @@ def run(args: argparse.Namespace, work: Path) -> int:
     passing = [s.devices for s in steps if s.passed]
     report = markdown(steps, ceiling, meta)
     (out / "results.md").write_text(report)
-    (out / "results.json").write_text(json.dumps(
-        {"meta": meta, "steps": [asdict(s) for s in steps],
-         "ceiling": asdict(ceiling) if ceiling else None}, indent=2))  # fmt: skip
+    (out / "results.json").write_text(
+        json.dumps(
+            {
+                "meta": meta,
+                "steps": [asdict(s) for s in steps],
+                "ceiling": asdict(ceiling) if ceiling else None,
+            },
+            indent=2,
+        )
+    )
     plot(steps, out / "latency.png", args.p99_ms, args.min_rate)
     print(report)
 
@@ -138,8 +167,10 @@ def run(args: argparse.Namespace, work: Path) -> int:
             prof_step = run_step(args, s, sources_npz, len(sources), n, work, ceiling, profiler)
         summary = profiler.summary()
         (out / "profile.txt").write_text(summary)
-        print(f"\nProfile at N={n} ({args.profile}; p99 {prof_step.p99_ms:.1f} ms while "
-              f"profiled):\n\n{summary}")  # fmt: skip
+        print(
+            f"\nProfile at N={n} ({args.profile}; p99 {prof_step.p99_ms:.1f} ms while "
+            f"profiled):\n\n{summary}"
+        )
     log(f"results in {out}")
     return 0
 

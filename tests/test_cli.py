@@ -100,8 +100,9 @@ def test_bridge_with_no_phone_listening_says_what_to_check(tmp_path: Path) -> No
     out = tmp_path / "poses.csv"
     phone = f"ws://127.0.0.1:{closed_port()}"
     for extra in ([], ["--out", str(out)]):
-        done = ionet("bridge", "sensorserver", phone, "--url", f"ws://127.0.0.1:{closed_port()}",
-                     *extra)  # fmt: skip
+        done = ionet(
+            "bridge", "sensorserver", phone, "--url", f"ws://127.0.0.1:{closed_port()}", *extra
+        )
         line = assert_one_line_error(done, phone, "Connection refused", "docs/phone.md")
         assert line.startswith("ionet bridge: error: cannot reach SensorServer"), line
         assert "address and port" in line

@@ -59,13 +59,24 @@ def test_service_and_training_never_import_each_other() -> None:
 
 # Inside api/: the modules that translate HTTP and WebSocket, and what they stand on.
 TRANSPORTS = (
-    "ionet.api.stream", "ionet.api.rest", "ionet.api.ingest", "ionet.api.devices",
-    "ionet.api.app", "ionet.api.page", "ionet.api.command",
-)  # fmt: skip
+    "ionet.api.stream",
+    "ionet.api.rest",
+    "ionet.api.ingest",
+    "ionet.api.devices",
+    "ionet.api.app",
+    "ionet.api.page",
+    "ionet.api.serve_command",
+)
 BELOW_TRANSPORTS = (
-    "service.py", "stream_face.py", "sessions", "wire", "batching", "jobs", "errors.py",
+    "service.py",
+    "stream_face.py",
+    "sessions",
+    "wire",
+    "batching",
+    "jobs",
+    "errors.py",
     "drops.py",
-)  # fmt: skip
+)
 
 
 def test_nothing_below_a_transport_imports_one() -> None:
@@ -73,8 +84,9 @@ def test_nothing_below_a_transport_imports_one() -> None:
     every = imported_modules(api)
     below = [p for p in every if p.relative_to(api).parts[0] in BELOW_TRANSPORTS]
     assert {p.relative_to(api).parts[0] for p in below} == set(BELOW_TRANSPORTS)
-    bad = [f"{p.relative_to(PKG)}: {m}" for p in below for m in every[p]
-           if m.startswith(TRANSPORTS)]  # fmt: skip
+    bad = [
+        f"{p.relative_to(PKG)}: {m}" for p in below for m in every[p] if m.startswith(TRANSPORTS)
+    ]
     assert bad == []
 
 

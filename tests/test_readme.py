@@ -72,14 +72,21 @@ def test_use_it_commands_run_as_written(data_root: Path, tmp_path: Path, port: i
     for command in commands:
         command = command.replace(":8000", f":{port}")
         done = subprocess.run(
-            ["bash", "-c", command], cwd=work, env=env(), capture_output=True, text=True,
+            ["bash", "-c", command],
+            cwd=work,
+            env=env(),
+            capture_output=True,
+            text=True,
             timeout=300,
-        )  # fmt: skip
+        )
         assert done.returncode == 0, f"{command}\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
     # Every output under out/ (git-ignored), none beside the checkout's files.
     assert sorted(p.name for p in work.iterdir()) == [".venv", "out"]
     assert sorted(p.name for p in (work / "out").iterdir()) == [
-        "poses.json", "replayed.csv", "walk.csv"]  # fmt: skip
+        "poses.json",
+        "replayed.csv",
+        "walk.csv",
+    ]
     rest = json.loads((work / "out" / "poses.json").read_text())["poses"]
     with (work / "out" / "replayed.csv").open() as fh:
         replayed = [row for row in csv.reader(fh) if row and row[0] != "recording"]
@@ -104,6 +111,12 @@ def test_help_commands_run(tmp_path: Path) -> None:
     work = checkout(tmp_path)
     for command in helps:
         path = f"{work / '.venv' / 'bin'}{os.pathsep}{os.environ['PATH']}"  # `ionet`: the shim
-        done = subprocess.run(["bash", "-c", command], cwd=work, env={**env(), "PATH": path},
-                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        done = subprocess.run(
+            ["bash", "-c", command],
+            cwd=work,
+            env={**env(), "PATH": path},
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert done.returncode == 0 and "usage: ionet" in done.stdout, command

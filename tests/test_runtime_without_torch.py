@@ -11,8 +11,8 @@ import sys
 from pathlib import Path
 
 from ionet.cli import COMMANDS, build_parser
-from ionet.training.command import CONFIG_OPTIONS
 from ionet.training.config import TrainConfig
+from ionet.training.train_command import CONFIG_OPTIONS
 
 # Any `import torch` now fails as it does where torch is not installed. (Not sys.modules["torch"] =
 # None: scipy takes a present key for an imported torch.)
@@ -42,7 +42,7 @@ def test_torch_is_really_blocked() -> None:
 
 def test_models_evaluate_without_torch() -> None:
     out = run_blocked(
-        "from ionet.core.ionet_method import ionet\n"
+        "from ionet.core.baselines.ionet_method import ionet\n"
         "from ionet.core.metrics import compare, score\n"
         "from ionet.core.synthetic import synthesize\n"
         "rec = synthesize('handheld', duration_s=20.0, seed=1)\n"
@@ -55,7 +55,7 @@ def test_models_evaluate_without_torch() -> None:
 
 
 def test_service_imports_without_torch() -> None:
-    out = run_blocked("import ionet.api.app, ionet.api.command, ionet_client\nprint('ok')")
+    out = run_blocked("import ionet.api.app, ionet.api.serve_command, ionet_client\nprint('ok')")
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
 
@@ -126,8 +126,9 @@ def test_every_help_works_without_torch_and_shows_the_defaults() -> None:
     for name, text in helps.items():
         assert text.startswith(f"usage: ionet {name}"), (name, text)
         assert "a-token-not-for-help" not in text, name
-        (sub,) = [a for a in build_parser([name])._actions
-                  if isinstance(a, argparse._SubParsersAction)]  # fmt: skip
+        (sub,) = [
+            a for a in build_parser([name])._actions if isinstance(a, argparse._SubParsersAction)
+        ]
         entries = option_help(text)
         for action in sub.choices[name]._actions:
             if action.default in (None, [], argparse.SUPPRESS) or action.nargs == 0:

@@ -14,13 +14,22 @@ from ionet.cli_errors import NEEDS_TRAIN_EXTRA, CommandError
 # the line beside each is what the top-level help shows. No module here imports torch at the
 # top: every --help works without the train extra.
 COMMANDS = {
-    "serve": ("ionet.api.command", "run the streaming (WebSocket) and REST service"),
+    "serve": ("ionet.api.serve_command", "run the streaming (WebSocket) and REST service"),
     "token": ("ionet.api.token_command", "print a signed access token for one device"),
     "replay": ("ionet.replay_command", "stream recordings to a running service, print poses"),
-    "convert": ("ionet.convert.command", "turn OxIOD, ADVIO, RIDI, Sensor Logger files into CSV"),
-    "bridge": ("ionet.bridge.command", "forward an Android SensorServer stream to the service"),
-    "evaluate": ("ionet.evaluation.command", "score odometry methods against ground truth"),
-    "train": ("ionet.training.command", "train an IONet model or the attachment classifier"),
+    "convert": (
+        "ionet.convert.convert_command",
+        "turn OxIOD, ADVIO, RIDI, Sensor Logger files into CSV",
+    ),
+    "bridge": (
+        "ionet.bridge.bridge_command",
+        "forward an Android SensorServer stream to the service",
+    ),
+    "evaluate": (
+        "ionet.evaluation.evaluate_command",
+        "score odometry methods against ground truth",
+    ),
+    "train": ("ionet.training.train_command", "train an IONet model or the attachment classifier"),
     "crossval": ("ionet.training.crossval_command", "cross-validate by whole recording, vs PDR"),
     "export": ("ionet.training.export_command", "export trained runs into models/ (ONNX)"),
 }

@@ -30,8 +30,10 @@ async def write_poses(
             cov = ",".join(map(repr, msg["cov"])) if "cov" in msg else ",,"
             sigma = repr(msg["sigma_heading"]) if "sigma_heading" in msg else ""
             world = {"world": "1", "local": "0"}.get(msg.get("frame", ""), "")
-            out.write(f"{prefix}{msg['t']!r},{msg['x']!r},{msg['y']!r},{msg['psi']!r},"
-                      f"{msg['attachment']},{moving},{cov},{sigma},{world}\n")  # fmt: skip
+            out.write(
+                f"{prefix}{msg['t']!r},{msg['x']!r},{msg['y']!r},{msg['psi']!r},"
+                f"{msg['attachment']},{moving},{cov},{sigma},{world}\n"
+            )
         elif msg["type"] == "end":
             end = msg
         elif msg["type"] in ("error", "dropped"):

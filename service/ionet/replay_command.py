@@ -111,9 +111,12 @@ async def replay(
     )
     duration = float(samples[-1, 0] - samples[0, 0])
     if not realtime:
-        print(f"{name}: {duration:.0f} s of samples, sent as fast as the service takes them; it "
-              "works a stream at its fair share (1.5x real time after a 5 s burst, by "
-              "default), so this can take up to two thirds of that", file=sys.stderr)  # fmt: skip
+        print(
+            f"{name}: {duration:.0f} s of samples, sent as fast as the service takes them; it "
+            "works a stream at its fair share (1.5x real time after a 5 s burst, by "
+            "default), so this can take up to two thirds of that",
+            file=sys.stderr,
+        )
     async with client:
         messages = with_progress(client, name, duration)
         reader = asyncio.create_task(write_poses(messages, out, name, prefix=f"{name},"))
@@ -141,8 +144,11 @@ async def with_progress(
             first = msg["t"] if first is None else first
             if (now := time.monotonic()) - shown >= PROGRESS_S:
                 shown = now
-                print(f"{name}: {count} poses, {msg['t'] - first:.0f} of {duration_s:.0f} s, "
-                      f"{count / (now - started):.0f} poses/s", file=sys.stderr)  # fmt: skip
+                print(
+                    f"{name}: {count} poses, {msg['t'] - first:.0f} of {duration_s:.0f} s, "
+                    f"{count / (now - started):.0f} poses/s",
+                    file=sys.stderr,
+                )
         yield msg
 
 
@@ -155,9 +161,19 @@ def run(args: argparse.Namespace) -> int:
             samples = np.column_stack([rec.t, rec.imu])
             try:
                 summary = asyncio.run(
-                    replay(args.url, rec.name, samples, out, args.attachment, args.frame,
-                           args.realtime, args.binary, args.device_id, args.token)
-                )  # fmt: skip
+                    replay(
+                        args.url,
+                        rec.name,
+                        samples,
+                        out,
+                        args.attachment,
+                        args.frame,
+                        args.realtime,
+                        args.binary,
+                        args.device_id,
+                        args.token,
+                    )
+                )
             except StreamRefused as err:
                 raise CommandError(
                     f"the service refused {rec.name}: {err}{refusal_hint(err.code)}"

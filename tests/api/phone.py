@@ -41,9 +41,13 @@ class Phone:
         return client
 
     async def run(
-        self, client: StreamClient, rows: np.ndarray, paced: bool, end: bool,
+        self,
+        client: StreamClient,
+        rows: np.ndarray,
+        paced: bool,
+        end: bool,
         until: Callable[[], bool] = lambda: False,
-    ) -> bool:  # fmt: skip
+    ) -> bool:
         """Send `rows` in frames of 10 (paced: each once the poses before it came) and read;
         True if the connection lasted to the end."""
         last: dict[str, Any] | None = None
@@ -95,5 +99,6 @@ def assert_equals_rest(phone: Phone, server: Server, atol: float = 1e-9) -> None
     got = [phone.poses[t] for t in sorted(phone.poses)]
     assert [p["t"] for p in got] == [p["t"] for p in expected]  # no stride missing
     for key in ("x", "y", "psi"):
-        np.testing.assert_allclose([p[key] for p in got], [p[key] for p in expected],
-                                   rtol=0, atol=atol)  # fmt: skip
+        np.testing.assert_allclose(
+            [p[key] for p in got], [p[key] for p in expected], rtol=0, atol=atol
+        )

@@ -25,9 +25,21 @@ class RedisServer:
             pytest.skip("redis-server not installed (.ci/run installs Debian's redis-server)")
         self.port = free_port()
         self.log = workdir / "redis.log"
-        self.cmd = [exe, "--port", str(self.port), "--bind", "127.0.0.1", "--save", "",
-                    "--appendonly", "no", "--dir", str(workdir),
-                    "--logfile", str(self.log)]  # fmt: skip
+        self.cmd = [
+            exe,
+            "--port",
+            str(self.port),
+            "--bind",
+            "127.0.0.1",
+            "--save",
+            "",
+            "--appendonly",
+            "no",
+            "--dir",
+            str(workdir),
+            "--logfile",
+            str(self.log),
+        ]
         self.url = f"redis://127.0.0.1:{self.port}/0"
         self.proc = self._start()
 

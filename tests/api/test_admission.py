@@ -30,11 +30,10 @@ def test_the_loop_thread_counts_as_busy_while_it_works_and_not_while_it_sleeps()
 
 
 def test_the_occupancy_follows_its_readings_within_a_few_seconds() -> None:
-    published: list[float] = []
-    load = LoopLoad(published.append)
+    load = LoopLoad()
     for _ in range(40):  # 10 s of a loop at 60 %
         load.add(0.15, 0.25)
-    assert abs(load.occupancy - 0.6) < 0.01 and published[-1] == load.occupancy
+    assert abs(load.occupancy - 0.6) < 0.01 and load.samples == 40
     load.add(5.0, 0.25)  # a reading can never say more than the whole wall time
     assert load.occupancy <= 1.0
 

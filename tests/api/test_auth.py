@@ -109,8 +109,11 @@ def test_the_right_token_streams(secured: Server, how: str) -> None:
         async with ws_connect(target, additional_headers=headers) as ws:
             await ws.send(HELLO)
             for lo in range(0, 201, 10):
-                await ws.send(json.dumps({"type": "imu", "seq": lo // 10,
-                                          "samples": SAMPLES[lo:lo + 10].tolist()}))  # fmt: skip
+                await ws.send(
+                    json.dumps(
+                        {"type": "imu", "seq": lo // 10, "samples": SAMPLES[lo : lo + 10].tolist()}
+                    )
+                )
             await ws.send('{"type": "end"}')
             return [json.loads(m) async for m in ws]
 
@@ -142,8 +145,9 @@ def test_rest_needs_a_rest_token(secured: Server) -> None:
 
     def get(tok: str | None, **params: str) -> httpx.Response:
         headers = {"Authorization": f"Bearer {tok}"} if tok else {}
-        return httpx.get(secured.http + "/v1/models", headers=headers, params=params,
-                         timeout=10, trust_env=False)  # fmt: skip
+        return httpx.get(
+            secured.http + "/v1/models", headers=headers, params=params, timeout=10, trust_env=False
+        )
 
     r = get(None)
     assert (r.status_code, r.json()["code"]) == (401, "no_token")
@@ -168,14 +172,24 @@ def test_ionet_token_command(secured: Server) -> None:
         env = child_env({"IONET_AUTH_SECRET": secret} if secret else {})
         if secret is None:
             env.pop("IONET_AUTH_SECRET", None)
-        return subprocess.run([sys.executable, "-m", "ionet.cli", "token", *args], cwd=ROOT,
-                              env=env, capture_output=True, text=True, timeout=60)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "ionet.cli", "token", *args],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
 
     done = run("--device", "cli-dev", "--ttl", "60", "--scope", "stream,rest")
     assert done.returncode == 0, done.stderr
     tok = done.stdout.strip()
-    r = httpx.get(secured.http + "/v1/models", headers={"Authorization": f"Bearer {tok}"},
-                  timeout=10, trust_env=False)  # fmt: skip
+    r = httpx.get(
+        secured.http + "/v1/models",
+        headers={"Authorization": f"Bearer {tok}"},
+        timeout=10,
+        trust_env=False,
+    )
     assert r.status_code == 200
 
     async def ready() -> dict:

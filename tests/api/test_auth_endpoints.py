@@ -141,8 +141,13 @@ def test_device_poses_need_a_watch_or_rest_token_for_the_device(
     secured: Server, streamed: list[dict[str, Any]]
 ) -> None:
     def get(tok: str | None, device: str = STREAMED, **params: str) -> httpx.Response:
-        return httpx.get(f"{secured.http}/v1/devices/{device}/poses", headers=bearer(tok),
-                         params=params, timeout=10, trust_env=False)  # fmt: skip
+        return httpx.get(
+            f"{secured.http}/v1/devices/{device}/poses",
+            headers=bearer(tok),
+            params=params,
+            timeout=10,
+            trust_env=False,
+        )
 
     def refusal(r: httpx.Response) -> tuple[int, str]:
         return r.status_code, r.json()["code"]
@@ -180,8 +185,14 @@ def ingest(
 ) -> httpx.Response:
     params = query | ({"token": tok} if tok and not header else {})
     headers = bearer(tok) if header else {}
-    return httpx.post(f"{server.http}/v1/ingest/sensor-logger", json=body, params=params,
-                      headers=headers, timeout=30, trust_env=False)  # fmt: skip
+    return httpx.post(
+        f"{server.http}/v1/ingest/sensor-logger",
+        json=body,
+        params=params,
+        headers=headers,
+        timeout=30,
+        trust_env=False,
+    )
 
 
 def test_ingest_refused_without_a_stream_token_for_the_device_it_feeds(secured: Server) -> None:
@@ -197,16 +208,21 @@ def test_ingest_refused_without_a_stream_token_for_the_device_it_feeds(secured: 
     assert refusal(ingest(secured, test_message)) == (401, "no_token")
     assert ingest(secured, test_message, token("app-1", Scope.STREAM)).json()["test"] is True
     assert refusal(ingest(secured, push("app-1"), token("app-1", Scope.WATCH, Scope.REST))) == (
-        403, "wrong_scope")  # fmt: skip
+        403,
+        "wrong_scope",
+    )
     assert refusal(ingest(secured, push("app-1"), token("app-2", Scope.STREAM))) == (
-        403, "wrong_device")  # fmt: skip
+        403,
+        "wrong_device",
+    )
     # ?device_id= is the device fed, whatever the body's deviceId: the token must be for it.
     r = ingest(secured, push("app-1"), token("app-1", Scope.STREAM), device_id="other")
     assert refusal(r) == (403, "wrong_device")
     # Nothing was fed: the device has no session.
     watcher = bearer(token("app-1", Scope.WATCH))
-    r = httpx.get(f"{secured.http}/v1/devices/app-1/poses", headers=watcher, timeout=10,
-                  trust_env=False)  # fmt: skip
+    r = httpx.get(
+        f"{secured.http}/v1/devices/app-1/poses", headers=watcher, timeout=10, trust_env=False
+    )
     assert refusal(r) == (404, "unknown_device")
 
 
@@ -278,8 +294,9 @@ def test_python_clients_with_a_token(secured: Server) -> None:
         sync_poses = [m for m in c if m["type"] == "pose"]
 
     async def resuming() -> list[dict[str, Any]]:
-        stream = ResumingStream(secured.ws, "py-resume", "handheld",
-                                token=token("py-resume", Scope.STREAM))  # fmt: skip
+        stream = ResumingStream(
+            secured.ws, "py-resume", "handheld", token=token("py-resume", Scope.STREAM)
+        )
         assert (await stream.open())["type"] == "ready"
         await stream.send(rows)
         await stream.end()
@@ -292,14 +309,23 @@ def test_python_clients_with_a_token(secured: Server) -> None:
 
 def test_ionet_replay_with_a_token(secured: Server, tmp_path: Path) -> None:
     data = tmp_path / "walk.csv"
-    np.savetxt(data, SAMPLES, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz",
-               comments="")  # fmt: skip
+    np.savetxt(data, SAMPLES, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
 
     def replay(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-        cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", secured.ws,
-               "--data", str(data), *args]  # fmt: skip
-        return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=60,
-                              env=child_env(env))  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "ionet.cli",
+            "replay",
+            "--url",
+            secured.ws,
+            "--data",
+            str(data),
+            *args,
+        ]
+        return subprocess.run(
+            cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env=child_env(env)
+        )
 
     done = replay()
     assert done.returncode == 1 and "no_token" in done.stderr and "--token" in done.stderr
@@ -307,8 +333,13 @@ def test_ionet_replay_with_a_token(secured: Server, tmp_path: Path) -> None:
     assert done.returncode == 1 and "wrong_device" in done.stderr, done.stderr
     assert "--device-id" in done.stderr
     out = tmp_path / "poses.csv"
-    done = replay("--device-id", "replayer", "--out", str(out),
-                  env={"IONET_TOKEN": token("replayer", Scope.STREAM)})  # fmt: skip
+    done = replay(
+        "--device-id",
+        "replayer",
+        "--out",
+        str(out),
+        env={"IONET_TOKEN": token("replayer", Scope.STREAM)},
+    )
     assert done.returncode == 0, done.stderr
     strides = (len(SAMPLES) - 1) // 10
     assert f"user/walk: {strides} poses, 0 dropped" in done.stderr

@@ -90,8 +90,13 @@ def test_deep_or_huge_json_is_bad_json_and_survived(server: Server, raw: str) ->
     assert [m["type"] for m in msgs][-2:] == ["pose", "end"]
 
 
-@pytest.mark.parametrize("body", [DEEP.replace('"type": "imu", "seq": 0, ', ""),
-                                  '{"samples": [[' + "1" * 5000 + ",0,0,9.8,0,0,0]]}"])  # fmt: skip
+@pytest.mark.parametrize(
+    "body",
+    [
+        DEEP.replace('"type": "imu", "seq": 0, ', ""),
+        '{"samples": [[' + "1" * 5000 + ",0,0,9.8,0,0,0]]}",
+    ],
+)
 def test_rest_deep_or_huge_json_is_bad_json(server: Server, body: str) -> None:
     r = server.post("/v1/trajectory", content=body, headers={"Content-Type": "application/json"})
     assert r.status_code == 400 and r.json()["code"] == "bad_json"

@@ -55,10 +55,20 @@ def sensorserver(rows: np.ndarray, gyro_offset_ns: int, close: int = 1000) -> It
         for i, t in enumerate(ns.tolist()):
             if i % 10 == 0:  # a phone streams in real time; here at 5x, not in one burst
                 time.sleep(0.02)
-            for kind, values, offset in (("accelerometer", rows[i, 1:4], 0),
-                                         ("gyroscope", rows[i, 4:7], gyro_offset_ns)):  # fmt: skip
-                ws.send(json.dumps({"type": f"android.sensor.{kind}", "values": values.tolist(),
-                                    "timestamp": t + offset, "accuracy": 3}))  # fmt: skip
+            for kind, values, offset in (
+                ("accelerometer", rows[i, 1:4], 0),
+                ("gyroscope", rows[i, 4:7], gyro_offset_ns),
+            ):
+                ws.send(
+                    json.dumps(
+                        {
+                            "type": f"android.sensor.{kind}",
+                            "values": values.tolist(),
+                            "timestamp": t + offset,
+                            "accuracy": 3,
+                        }
+                    )
+                )
         ws.close()
 
     with serve(handler, "127.0.0.1", 0) as server:
@@ -76,19 +86,35 @@ def sensorserver(rows: np.ndarray, gyro_offset_ns: int, close: int = 1000) -> It
 def run_bridge(
     server: Server, phone: str, out: Path, device: str, *extra: str
 ) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "ionet.cli", "bridge", "sensorserver", phone,
-           "--url", server.ws, "--device-id", device, "--out", str(out), *extra]  # fmt: skip
-    return subprocess.run(cmd, cwd=ROOT, env=child_env(), capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "ionet.cli",
+        "bridge",
+        "sensorserver",
+        phone,
+        "--url",
+        server.ws,
+        "--device-id",
+        device,
+        "--out",
+        str(out),
+        *extra,
+    ]
+    return subprocess.run(
+        cmd, cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=120
+    )
 
 
 def expected_rows(rows: np.ndarray, gyro_offset_ns: int) -> np.ndarray:
     """Rows at the accelerometer's times, the gyroscope interpolated (held at the edges)."""
     ns = np.round((rows[:, 0] - rows[0, 0]) * 1e9).astype(np.int64)
     gyro = np.column_stack(
-        [np.interp(ns.astype(float), (ns + gyro_offset_ns).astype(float), rows[:, k])
-         for k in (4, 5, 6)]
-    )  # fmt: skip
+        [
+            np.interp(ns.astype(float), (ns + gyro_offset_ns).astype(float), rows[:, k])
+            for k in (4, 5, 6)
+        ]
+    )
     return np.column_stack([ns / 1e9, rows[:, 1:4], gyro])
 
 
@@ -101,8 +127,9 @@ def test_bridge_streams_sensorserver_events_as_rest(
     with sensorserver(rows, gyro_offset_ns) as phone:
         # The attachment is given: the bridge's interpolation is not bit-identical to
         # np.interp's, and a classifier vote near a tie may flip on the last bit.
-        done = run_bridge(server, phone, out, f"bridge-{gyro_offset_ns}", "--attachment",
-                          "handheld")  # fmt: skip
+        done = run_bridge(
+            server, phone, out, f"bridge-{gyro_offset_ns}", "--attachment", "handheld"
+        )
     assert done.returncode == 0, done.stderr
     # 100 Hz: no advice about the sampling rate.
     assert "Sampling Rate" not in done.stderr, done.stderr

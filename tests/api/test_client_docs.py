@@ -31,9 +31,13 @@ def test_example_runs(server: Server, index: int, tmp_path: Path) -> None:
     script.write_text(examples()[index])
     env = child_env({"IONET_WS": server.ws, "IONET_HTTP": server.http})
     done = subprocess.run(
-        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, env=env,
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
         cwd=tmp_path,
-    )  # fmt: skip
+    )
     assert done.returncode == 0, done.stderr
     assert "poses" in done.stdout
     if index == 0:  # "a phone lying still": it stays put, held still from its first pose
@@ -48,8 +52,14 @@ def test_the_package_readme_example_runs(server: Server, tmp_path: Path) -> None
     script = tmp_path / "readme.py"
     script.write_text(code)
     env = child_env({"IONET_WS": server.ws, "IONET_HTTP": server.http})
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                          timeout=120, env=env, cwd=tmp_path)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+        cwd=tmp_path,
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "29 poses streamed, 29 watched, 29 posted"
 
@@ -64,7 +74,10 @@ def test_examples_pass_mypy_strict(tmp_path: Path) -> None:
         (tmp_path / f"example{i}.py").write_text(code)
     done = subprocess.run(
         [sys.executable, "-m", "mypy", "--strict", *map(str, sorted(tmp_path.glob("*.py")))],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
         env=child_env({"MYPYPATH": str(ROOT / "clients" / "python")}),
-    )  # fmt: skip
+    )
     assert done.returncode == 0, done.stdout

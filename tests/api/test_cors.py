@@ -15,8 +15,11 @@ def test_a_listed_origin_gets_its_preflight_and_answers(tmp_path: Path) -> None:
     with serve(
         tmp_path / "ionet.log", env={"IONET_CORS_ORIGINS": f"{APP}, https://b.example"}
     ) as srv:
-        asked = {"Origin": APP, "Access-Control-Request-Method": "POST",
-                 "Access-Control-Request-Headers": "content-type"}  # fmt: skip
+        asked = {
+            "Origin": APP,
+            "Access-Control-Request-Method": "POST",
+            "Access-Control-Request-Headers": "content-type",
+        }
         preflight = httpx.options(f"{srv.http}/v1/trajectory", headers=asked, trust_env=False)
         answer = httpx.get(f"{srv.http}/v1/models", headers={"Origin": APP}, trust_env=False)
         other = httpx.get(

@@ -141,8 +141,9 @@ bodies = st.one_of(
 @given(body=bodies, media=st.sampled_from(["application/json", "text/csv", "text/plain", ""]))
 def test_rest_bodies(server: Server, body: bytes | str, media: str) -> None:
     headers = {"Content-Type": media} if media else {}
-    r = httpx.post(server.http + "/v1/trajectory", content=body, headers=headers, timeout=60,
-                   trust_env=False)  # fmt: skip
+    r = httpx.post(
+        server.http + "/v1/trajectory", content=body, headers=headers, timeout=60, trust_env=False
+    )
     doc = strict(r.text)
     if r.status_code == 200:
         assert all(np.isfinite([p["x"], p["y"], p["psi"]]).all() for p in doc["poses"])

@@ -92,8 +92,10 @@ def test_malformed_geodetic_fixes_are_refused(
 
 
 def test_rest_refuses_metric_and_geodetic_fixes_together(server: Server) -> None:
-    fixes = [{"t": 1.0, "x": 0.0, "y": 0.0, "sigma_m": 3.0},
-             {"t": 2.0, "lat": LAT0, "lon": LON0, "sigma_m": 3.0}]  # fmt: skip
+    fixes = [
+        {"t": 1.0, "x": 0.0, "y": 0.0, "sigma_m": 3.0},
+        {"t": 2.0, "lat": LAT0, "lon": LON0, "sigma_m": 3.0},
+    ]
     r = server.post("/v1/trajectory", json={"samples": SAMPLES[:500].tolist(), "fixes": fixes})
     assert r.status_code == 422 and r.json()["code"] == "bad_fix", r.text
     assert "the fix at t=2 s is geodetic" in r.json()["message"]
@@ -129,9 +131,11 @@ def test_the_stream_gives_rest_poses_and_the_frame_anchor(
 
 
 def test_a_stream_refuses_a_second_kind_of_fix_and_goes_on(server: Server) -> None:
-    fixes = [{"t": 1.0, "lat": LAT0, "lon": LON0, "sigma_m": 3.0},
-             {"t": 2.0, "x": 5.0, "y": 5.0, "sigma_m": 3.0},
-             {"t": 3.0, "lat": LAT0, "lon": LON0, "x": 1.0, "sigma_m": 3.0}]  # fmt: skip
+    fixes = [
+        {"t": 1.0, "lat": LAT0, "lon": LON0, "sigma_m": 3.0},
+        {"t": 2.0, "x": 5.0, "y": 5.0, "sigma_m": 3.0},
+        {"t": 3.0, "lat": LAT0, "lon": LON0, "x": 1.0, "sigma_m": 3.0},
+    ]
     errors_before = server.metric("ionet_errors_total", code="bad_fix")
     got = asyncio.run(_stream(server, "geo-mixed", fixes))
     errors = [m for m in got if m["type"] == "error"]
@@ -146,8 +150,9 @@ def test_a_stream_refuses_a_second_kind_of_fix_and_goes_on(server: Server) -> No
 def test_a_resumed_session_is_told_its_anchor_again(server: Server) -> None:
     async def go() -> tuple[dict, dict]:
         client = await connect(server.ws, "geo-resume")
-        await client.ws.send(json.dumps({"type": "fix", "t": 0.5, "lat": LAT0, "lon": LON0,
-                                         "sigma_m": 3.0}))  # fmt: skip
+        await client.ws.send(
+            json.dumps({"type": "fix", "t": 0.5, "lat": LAT0, "lon": LON0, "sigma_m": 3.0})
+        )
         await client.send(SAMPLES[:101])
         poses = 0
         while poses < 10:  # every window done: the checkpoint at close covers them

@@ -19,31 +19,7 @@ from ionet.api.drops import DROP_REASONS
 from ionet.api.errors import Code
 from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST
 from ionet_client import connect
-
-METRICS = {
-    "ionet_pose_latency_seconds": "histogram",
-    "ionet_queue_wait_seconds": "histogram",
-    "ionet_inference_seconds": "histogram",
-    "ionet_batch_size": "histogram",
-    "ionet_sessions": "gauge",
-    "ionet_samples_total": "counter",
-    "ionet_samples_dropped_total": "counter",
-    "ionet_windows_total": "counter",
-    "ionet_poses_total": "counter",
-    "ionet_poses_dropped_total": "counter",
-    "ionet_errors_total": "counter",
-    "ionet_attachment_switches_total": "counter",
-    "ionet_capacity_sessions": "gauge",
-    "ionet_loop_occupancy": "gauge",
-    "ionet_stream_throttled_seconds_total": "counter",
-    "ionet_windows_abandoned_total": "counter",
-    "ionet_checkpoints_total": "counter",
-    "ionet_state_store_up": "gauge",
-    "ionet_http_requests_total": "counter",
-    "ionet_http_request_duration_seconds": "histogram",
-    "ionet_build_info": "gauge",
-    "ionet_model_info": "gauge",
-}
+from metric_contract import METRICS
 
 
 def test_health_and_readiness(server: Server) -> None:
@@ -94,9 +70,12 @@ def test_metrics_exposes_the_dashboard_names(server: Server) -> None:
 @pytest.mark.skipif(shutil.which("promtool") is None, reason="promtool not installed")
 def test_metrics_pass_promtool(server: Server) -> None:
     check = subprocess.run(
-        ["promtool", "check", "metrics"], input=server.get("/metrics").text,
-        capture_output=True, text=True, timeout=30,
-    )  # fmt: skip
+        ["promtool", "check", "metrics"],
+        input=server.get("/metrics").text,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     assert check.returncode == 0, check.stdout + check.stderr
 
 
@@ -114,9 +93,12 @@ def test_openapi_documents_trajectory_bodies(server: Server) -> None:
 
 def test_openapi_lists_the_token_refusals_of_every_http_endpoint(server: Server) -> None:
     paths = server.get("/openapi.json").json()["paths"]
-    for path, method in [("/v1/trajectory", "post"), ("/v1/models", "get"),
-                         ("/v1/devices/{device_id}/poses", "get"),
-                         ("/v1/ingest/sensor-logger", "post")]:  # fmt: skip
+    for path, method in [
+        ("/v1/trajectory", "post"),
+        ("/v1/models", "get"),
+        ("/v1/devices/{device_id}/poses", "get"),
+        ("/v1/ingest/sensor-logger", "post"),
+    ]:
         answers = paths[path][method]["responses"]
         assert "no_token" in answers["401"]["description"], path
         assert "wrong_scope" in answers["403"]["description"], path

@@ -58,10 +58,14 @@ def samples(request: pytest.FixtureRequest) -> tuple[np.ndarray, np.ndarray]:
 
 def _entries(name: str, ns: np.ndarray, xyz: np.ndarray, as_str: bool) -> list[dict[str, Any]]:
     return [
-        {"name": name, "time": str(t) if as_str else int(t), "accuracy": 3,
-         "values": {"x": v[0], "y": v[1], "z": v[2]}}
+        {
+            "name": name,
+            "time": str(t) if as_str else int(t),
+            "accuracy": 3,
+            "values": {"x": v[0], "y": v[1], "z": v[2]},
+        }
         for t, v in zip(ns.tolist(), xyz.tolist(), strict=True)
-    ]  # fmt: skip
+    ]
 
 
 def pushes(ns: np.ndarray, rows: np.ndarray, ios: bool) -> list[dict[str, Any]]:
@@ -93,8 +97,10 @@ def pushes(ns: np.ndarray, rows: np.ndarray, ios: bool) -> list[dict[str, Any]]:
 def shuffled(batches: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The test message, push 5 twice, pushes 8 and 9 swapped."""
     order = [*range(6), 5, *range(6, 8), 9, 8, *range(10, len(batches))]
-    return [{"messageId": -1, "sessionId": "rec-1", "deviceId": "x", "payload": [{"name": "test"}]},
-            *(batches[i] for i in order)]  # fmt: skip
+    return [
+        {"messageId": -1, "sessionId": "rec-1", "deviceId": "x", "payload": [{"name": "test"}]},
+        *(batches[i] for i in order),
+    ]
 
 
 def rest_poses(server: Server, rows: np.ndarray) -> list[dict[str, Any]]:
@@ -339,16 +345,29 @@ def test_location_entries_become_fixes_in_the_world_frame(
     for j in (1, 5, 9, 13, 17):  # the pose of stride 10j - 1 ends at sample 100j, 1 s apart
         east, north = (plain[10 * j - 1][k] - plain[9][k] for k in ("x", "y"))
         lat, lon, _ = pymap3d.enu2geodetic(east, north, 0.0, LAT0, LON0, 0.0)
-        values = {"latitude": float(lat), "longitude": float(lon), "altitude": 60.0,
-                  "horizontalAccuracy": 2.0, "speed": 1.2, "bearing": 10.0}  # fmt: skip
-        batches[j]["payload"].append({"name": "location", "time": int(ns[100 * j]),
-                                      "values": values})  # fmt: skip
-        fixes.append({"t": int(ns[100 * j]) / 1e9, "lat": float(lat), "lon": float(lon),
-                      "sigma_m": 2.0})  # fmt: skip
+        values = {
+            "latitude": float(lat),
+            "longitude": float(lon),
+            "altitude": 60.0,
+            "horizontalAccuracy": 2.0,
+            "speed": 1.2,
+            "bearing": 10.0,
+        }
+        batches[j]["payload"].append(
+            {"name": "location", "time": int(ns[100 * j]), "values": values}
+        )
+        fixes.append(
+            {"t": int(ns[100 * j]) / 1e9, "lat": float(lat), "lon": float(lon), "sigma_m": 2.0}
+        )
     unusable = {"latitude": LAT0, "longitude": LON0}
     batches[3]["payload"].append({"name": "location", "time": int(ns[300]), "values": unusable})
-    batches[7]["payload"].append({"name": "location", "time": int(ns[700]),
-                                  "values": {**unusable, "horizontalAccuracy": -1.0}})  # fmt: skip
+    batches[7]["payload"].append(
+        {
+            "name": "location",
+            "time": int(ns[700]),
+            "values": {**unusable, "horizontalAccuracy": -1.0},
+        }
+    )
     answers = [
         server.post("/v1/ingest/sensor-logger?device_id=geo-logger", json=b).json() for b in batches
     ]

@@ -67,7 +67,9 @@ def test_each_message_has_its_type_first_and_its_fields() -> None:
     end = messages.end({"windows": 40, "samples": 400}, 2)
     assert (end["type"], end["poses"], end["dropped_poses"]) == ("end", 40, 2)
     assert messages.frame_anchor((51.75, -1.25)) == {
-        "type": "frame_anchor", "lat": 51.75, "lon": -1.25,
-    }  # fmt: skip
+        "type": "frame_anchor",
+        "lat": 51.75,
+        "lon": -1.25,
+    }
     assert messages.watching("d", None) == {"type": "watching", "device_id": "d", "session": None}
     assert messages.session("s2") == {"type": "session", "session": "s2"}

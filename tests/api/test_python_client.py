@@ -69,8 +69,10 @@ def test_sync_stream_equals_sync_and_async_rest(server: Server) -> None:
 
 def test_fixes_sent_by_the_sync_client_give_the_rest_clients_poses(server: Server) -> None:
     rows = walk("handheld", 8.0, seed=23).tolist()
-    geo = [{"t": 1.0, "lat": 51.75, "lon": -1.25, "sigma_m": 3.0},
-           {"t": 6.0, "lat": 51.75005, "lon": -1.25, "sigma_m": 3.0}]  # fmt: skip
+    geo = [
+        {"t": 1.0, "lat": 51.75, "lon": -1.25, "sigma_m": 3.0},
+        {"t": 6.0, "lat": 51.75005, "lon": -1.25, "sigma_m": 3.0},
+    ]
     with connect_sync(server.ws, "fixed-client", attachment="handheld") as client:
         client.send_geo_fix(**geo[0])
         client.send_geo_fix(**geo[1])

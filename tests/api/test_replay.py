@@ -21,8 +21,21 @@ def test_replay_writes_the_rest_poses(server: Server, tmp_path: Path, binary: bo
     data = tmp_path / "walk.csv"
     np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
     out = tmp_path / "poses.csv"
-    cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", server.ws, "--data", str(data),
-           "--out", str(out), "--frame", "7", *(["--binary"] if binary else [])]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "ionet.cli",
+        "replay",
+        "--url",
+        server.ws,
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--frame",
+        "7",
+        *(["--binary"] if binary else []),
+    ]
     done = subprocess.run(
         cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env=child_env()
     )
@@ -45,8 +58,18 @@ def test_a_paced_replay_shows_its_progress(tmp_path: Path) -> None:
     data = tmp_path / "walk.csv"
     np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
     with serve(tmp_path / "ionet.log", env={"IONET_STREAM_RATE": "1.5"}) as srv:
-        cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", srv.ws, "--data", str(data),
-               "--out", str(tmp_path / "poses.csv")]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "ionet.cli",
+            "replay",
+            "--url",
+            srv.ws,
+            "--data",
+            str(data),
+            "--out",
+            str(tmp_path / "poses.csv"),
+        ]
         done = subprocess.run(
             cmd, cwd=ROOT, capture_output=True, text=True, timeout=120, env=child_env()
         )

@@ -27,9 +27,12 @@ def csv_body(samples: np.ndarray) -> bytes:
 def test_json_trajectory(server: Server, models: list[dict[str, str]]) -> None:
     r = server.post(
         "/v1/trajectory",
-        json={"samples": SAMPLES.tolist(), "attachment": "pocket",
-              "initial": {"x": 1.0, "y": -2.0, "psi": 0.5}},
-    )  # fmt: skip
+        json={
+            "samples": SAMPLES.tolist(),
+            "attachment": "pocket",
+            "initial": {"x": 1.0, "y": -2.0, "psi": 0.5},
+        },
+    )
     assert r.status_code == 200, r.text
     body = r.json()
     poses = body["poses"]
@@ -100,14 +103,26 @@ BAD = [
     ("bad_samples", 400, b'{"samples": []}', "application/json"),
     ("bad_samples", 400, b'{"attachment": "pocket"}', "application/json"),
     ("bad_samples", 400, b"t,ax,ay\n0,1,2\n", "text/csv"),
-    ("bad_attachment", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "attachment": "car"}',
-     "application/json"),
-    ("bad_initial", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"x": "a"}}',
-     "application/json"),
-    ("bad_initial", 422, b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"y": 1e308}}',
-     "application/json"),
+    (
+        "bad_attachment",
+        422,
+        b'{"samples": [[0,0,0,9.8,0,0,0]], "attachment": "car"}',
+        "application/json",
+    ),
+    (
+        "bad_initial",
+        422,
+        b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"x": "a"}}',
+        "application/json",
+    ),
+    (
+        "bad_initial",
+        422,
+        b'{"samples": [[0,0,0,9.8,0,0,0]], "initial": {"y": 1e308}}',
+        "application/json",
+    ),
     ("unsupported_media_type", 415, b"<xml/>", "application/xml"),
-]  # fmt: skip
+]
 
 
 @pytest.mark.parametrize(("code", "status", "body", "media"), BAD, ids=[b[0] for b in BAD])
@@ -129,11 +144,14 @@ def test_too_many_samples_is_413(server: Server) -> None:
 
 def test_too_big_a_body_is_413(server: Server) -> None:
     limit = int(SERVER_ENV["IONET_MAX_BODY_BYTES"])
-    r = server.post("/v1/trajectory", content=b" " * (limit + 1),
-                    headers={"Content-Type": "application/json"})  # fmt: skip
+    r = server.post(
+        "/v1/trajectory", content=b" " * (limit + 1), headers={"Content-Type": "application/json"}
+    )
     assert r.status_code == 413
-    assert r.json() == {"code": "too_large", "message": f"body of {limit + 1} bytes; "
-                        f"the limit is {limit}"}  # fmt: skip
+    assert r.json() == {
+        "code": "too_large",
+        "message": f"body of {limit + 1} bytes; the limit is {limit}",
+    }
 
 
 def sparse_rows(n: int, step_s: float = 0.24) -> np.ndarray:
@@ -195,14 +213,18 @@ def test_rest_beyond_its_queue_is_refused_503_and_workers_stop_with_the_server(
 ) -> None:
     # A job of ~12 000 windows in the one worker; no request may wait behind it.
     big = csv_body(walk("handheld", 1200.0, seed=5))
-    env = {"IONET_REST_QUEUE": "0", "IONET_MAX_REST_SAMPLES": "200000",
-           "IONET_MAX_BODY_BYTES": str(2 * len(big))}  # fmt: skip
+    env = {
+        "IONET_REST_QUEUE": "0",
+        "IONET_MAX_REST_SAMPLES": "200000",
+        "IONET_MAX_BODY_BYTES": str(2 * len(big)),
+    }
     with serve(tmp_path / "ionet.log", env=env) as srv:
         workers = children(srv.pid)
         assert len(workers) >= 1  # the REST worker (and multiprocessing's tracker)
         with ThreadPoolExecutor(1) as pool:
-            first = pool.submit(srv.post, "/v1/trajectory", content=big,
-                                headers={"Content-Type": "text/csv"})  # fmt: skip
+            first = pool.submit(
+                srv.post, "/v1/trajectory", content=big, headers={"Content-Type": "text/csv"}
+            )
             time.sleep(1.0)
             refused = srv.post("/v1/trajectory", json={"samples": SAMPLES.tolist()})
             assert not first.done(), "the big job ended too soon to test a queue"
@@ -260,8 +282,10 @@ def test_fixes_put_every_pose_in_the_world_frame_and_an_outlier_is_rejected(serv
 def test_smooth_answers_every_pose_in_the_world_frame(server: Server) -> None:
     samples = walk("handheld", 40.0, seed=8)
     plain = server.post("/v1/trajectory", json={"samples": samples.tolist()}).json()["poses"]
-    fixes = [{"t": plain[k]["t"], "x": 50.0 - plain[k]["y"], "y": 20.0 + plain[k]["x"],
-              "sigma_m": 1.0} for k in (20, 150, 390)]  # the track turned 90 degrees  # fmt: skip
+    fixes = [
+        {"t": plain[k]["t"], "x": 50.0 - plain[k]["y"], "y": 20.0 + plain[k]["x"], "sigma_m": 1.0}
+        for k in (20, 150, 390)
+    ]  # the track turned 90 degrees
     body = {"samples": samples.tolist(), "fixes": fixes}
     forward = server.post("/v1/trajectory", json=body).json()
     smooth = server.post("/v1/trajectory", json=body | {"smooth": True}).json()

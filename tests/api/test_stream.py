@@ -11,7 +11,7 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, stream, walk
-from ionet.core.ionet_method import ionet
+from ionet.core.baselines.ionet_method import ionet
 from ionet.core.readers import load_recording
 from ionet.core.readers.user import samples_to_recording
 from ionet.evaluation.runner import prepare
@@ -161,8 +161,10 @@ def test_fixes_stream_as_rest_gives_them(server: Server) -> None:
     """Fixes sent on the stream at random frame boundaries, each before its time's samples,
     give REST's poses for the same fixes, covariance and frame included."""
     samples = walk("handheld", 30.0, seed=6)
-    fixes = [{"t": 3.0, "x": 5.0, "y": 7.0, "sigma_m": 2.0},
-             {"t": 20.0, "x": 9.0, "y": 12.0, "sigma_m": 2.0}]  # fmt: skip
+    fixes = [
+        {"t": 3.0, "x": 5.0, "y": 7.0, "sigma_m": 2.0},
+        {"t": 20.0, "x": 9.0, "y": 12.0, "sigma_m": 2.0},
+    ]
     rest = server.post("/v1/trajectory", json={"samples": samples.tolist(), "fixes": fixes}).json()
 
     async def go() -> list[dict]:

@@ -40,22 +40,64 @@ def with_nan(k: int) -> np.ndarray:
 # reason; whether it used up that seq; whether it stands for frame 20 rather than adding to it)
 CASES: dict[str, tuple[Callable[[int], str | bytes], str, int, str, bool, bool]] = {
     "bad_json": (lambda s: "{not json", "bad_json", 0, "malformed", False, False),
-    "bad_frame": (lambda s: json.dumps({"type": "imu", "seq": s, "samples": [[1, 2]] * 4}),
-                  "bad_frame", 4, "malformed", True, False),
+    "bad_frame": (
+        lambda s: json.dumps({"type": "imu", "seq": s, "samples": [[1, 2]] * 4}),
+        "bad_frame",
+        4,
+        "malformed",
+        True,
+        False,
+    ),
     # 10 records claimed, 9 whole ones held: only those count as received and dropped.
-    "bad_binary_header": (lambda s: binary_frame(s, frame(20))[:-3], "bad_frame", 9,
-                          "malformed", True, False),
-    "unknown_type": (lambda s: '{"type": "teleport"}', "unknown_type", 0, "malformed", False,
-                     False),
-    "bad_attachment": (lambda s: '{"type": "attachment", "value": "car"}', "bad_attachment", 0,
-                       "malformed", False, False),
-    "time_backwards": (lambda s: json_frame(s, frame(5)), "time_backwards", 10, "out_of_order",
-                       True, False),
-    "duplicate_time": (lambda s: json_frame(s, frame(19)[-1:]), "duplicate_time", 1,
-                       "duplicate", True, False),
-    "non_finite": (lambda s: json_frame(s, with_nan(20)), "non_finite", 1, "non_finite", True,
-                   True),
-}  # fmt: skip
+    "bad_binary_header": (
+        lambda s: binary_frame(s, frame(20))[:-3],
+        "bad_frame",
+        9,
+        "malformed",
+        True,
+        False,
+    ),
+    "unknown_type": (
+        lambda s: '{"type": "teleport"}',
+        "unknown_type",
+        0,
+        "malformed",
+        False,
+        False,
+    ),
+    "bad_attachment": (
+        lambda s: '{"type": "attachment", "value": "car"}',
+        "bad_attachment",
+        0,
+        "malformed",
+        False,
+        False,
+    ),
+    "time_backwards": (
+        lambda s: json_frame(s, frame(5)),
+        "time_backwards",
+        10,
+        "out_of_order",
+        True,
+        False,
+    ),
+    "duplicate_time": (
+        lambda s: json_frame(s, frame(19)[-1:]),
+        "duplicate_time",
+        1,
+        "duplicate",
+        True,
+        False,
+    ),
+    "non_finite": (
+        lambda s: json_frame(s, with_nan(20)),
+        "non_finite",
+        1,
+        "non_finite",
+        True,
+        True,
+    ),
+}
 
 
 @pytest.mark.parametrize("case", list(CASES))

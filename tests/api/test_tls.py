@@ -28,11 +28,28 @@ pytestmark = pytest.mark.skipif(shutil.which("openssl") is None, reason="no open
 def self_signed(tmp: Path) -> tuple[Path, Path]:
     cert, key = tmp / "cert.pem", tmp / "key.pem"
     subprocess.run(
-        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
-         "-keyout", str(key), "-out", str(cert), "-subj", "/CN=127.0.0.1",
-         "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost"],
-        check=True, capture_output=True, timeout=60,
-    )  # fmt: skip
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "1",
+            "-keyout",
+            str(key),
+            "-out",
+            str(cert),
+            "-subj",
+            "/CN=127.0.0.1",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1,DNS:localhost",
+        ],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
     return cert, key
 
 
@@ -87,7 +104,10 @@ def test_serve_needs_both_files(tmp_path: Path) -> None:
     cert, _ = self_signed(tmp_path)
     out = subprocess.run(
         [sys.executable, "-m", "ionet.cli", "serve", "--ssl-certfile", str(cert)],
-        capture_output=True, text=True, env=child_env(), timeout=60,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        env=child_env(),
+        timeout=60,
+    )
     assert out.returncode != 0
     assert "give both --ssl-certfile and --ssl-keyfile" in out.stderr

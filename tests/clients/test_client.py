@@ -91,10 +91,12 @@ def test_rest_answers_of_an_older_server_get_moving() -> None:
 
     def answer(request: httpx.Request) -> httpx.Response:
         if request.url.path == "/v1/trajectory":
-            return httpx.Response(200, json={"poses": poses, "segments": [], "model": {},
-                                             "counters": {}})  # fmt: skip
-        return httpx.Response(200, json={"device_id": "d", "session": "s", "poses": poses,
-                                         "evicted": 0})  # fmt: skip
+            return httpx.Response(
+                200, json={"poses": poses, "segments": [], "model": {}, "counters": {}}
+            )
+        return httpx.Response(
+            200, json={"device_id": "d", "session": "s", "poses": poses, "evicted": 0}
+        )
 
     with RestClient("http://ionet.test") as rest:
         rest._http = httpx.Client(

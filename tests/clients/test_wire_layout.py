@@ -65,8 +65,11 @@ def test_web_page_frames_are_the_wire_encoding() -> None:
     link = ROOT / "clients" / "web" / "link.js"
     for seq in (5, 2**32 - 1):
         done = subprocess.run(
-            ["node", "-e", script, str(link)], input=json.dumps([seq, ROWS.tolist()]),
-            capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
+            ["node", "-e", script, str(link)],
+            input=json.dumps([seq, ROWS.tolist()]),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert done.returncode == 0, done.stderr
         assert bytes.fromhex(done.stdout) == layout.encode(seq, ROWS[:, 0], ROWS[:, 1:])

@@ -26,8 +26,12 @@ def _export(folder: Path, ios: bool) -> np.ndarray:
     user = rec.acc - gravity
     scale = -1 / STANDARD_GRAVITY if ios else 1.0
     folder.mkdir()
-    for name, xyz in [("Accelerometer", user * scale), ("Gravity", gravity * scale),
-                      ("Gyroscope", rec.gyro), ("Magnetometer", rec.gyro)]:  # fmt: skip
+    for name, xyz in [
+        ("Accelerometer", user * scale),
+        ("Gravity", gravity * scale),
+        ("Gyroscope", rec.gyro),
+        ("Magnetometer", rec.gyro),
+    ]:
         lines = ["time,seconds_elapsed,z,y,x"] + [
             f"{t},{(t - ns[0]) / 1e9!r},{v[2]!r},{v[1]!r},{v[0]!r}"
             for t, v in zip(ns.tolist(), xyz.tolist(), strict=True)
@@ -117,14 +121,18 @@ def test_an_exports_locations_become_the_json_bodys_geodetic_fixes(
     """Location.csv rows (the app's columns) with a usable accuracy become fixes at their
     times; rows without one are skipped and counted. A CSV output says it holds none."""
     want = _export(tmp_path / "export", ios=False)
-    header = ("time,seconds_elapsed,bearingAccuracy,speedAccuracy,verticalAccuracy,"
-              "horizontalAccuracy,speed,bearing,altitude,longitude,latitude")  # fmt: skip
+    header = (
+        "time,seconds_elapsed,bearingAccuracy,speedAccuracy,verticalAccuracy,"
+        "horizontalAccuracy,speed,bearing,altitude,longitude,latitude"
+    )
     ns = [EPOCH_NS + 10**9, EPOCH_NS + 2 * 10**9, EPOCH_NS + 3 * 10**9, EPOCH_NS + 4 * 10**9]
-    lines = [header,
-             f"{ns[0]},1.0,5,0.5,3,4.5,1.2,90,60,-1.2577,51.752",
-             f"{ns[1]},2.0,5,0.5,3,,1.2,90,60,-1.2576,51.752",  # no accuracy
-             f"{ns[2]},3.0,5,0.5,3,-1,1.2,90,60,-1.2575,51.752",  # iOS: invalid
-             f"{ns[3]},4.0,5,0.5,3,6,1.2,90,60,-1.2574,51.7521"]  # fmt: skip
+    lines = [
+        header,
+        f"{ns[0]},1.0,5,0.5,3,4.5,1.2,90,60,-1.2577,51.752",
+        f"{ns[1]},2.0,5,0.5,3,,1.2,90,60,-1.2576,51.752",  # no accuracy
+        f"{ns[2]},3.0,5,0.5,3,-1,1.2,90,60,-1.2575,51.752",  # iOS: invalid
+        f"{ns[3]},4.0,5,0.5,3,6,1.2,90,60,-1.2574,51.7521",
+    ]
     (tmp_path / "export" / "Location.csv").write_text("\n".join(lines) + "\n")
     out = tmp_path / "walk.json"
     assert main(["convert", str(tmp_path / "export"), "-o", str(out)]) == 0

@@ -71,8 +71,10 @@ def test_folds_by_walker_hold_out_every_walk_of_one_person_and_train_on_the_rest
     for fold in range(by_user["k"]):
         table = fold_table(by_user, fold, durations)
         held = sorted(n for n, v in table.items() if v == "test")
-        people = {n.split("/")[2] if n.startswith("oxiod") else n.split("/")[1].split("_")[0]
-                  for n in held}  # fmt: skip
+        people = {
+            n.split("/")[2] if n.startswith("oxiod") else n.split("/")[1].split("_")[0]
+            for n in held
+        }
         assert len(held) >= 1 and len(people) == 1, held
         others = [n for n, v in by_user["sequences"].items() if v >= by_user["k"]]
         assert all(table[n] == "train" for n in others)  # ADVIO, trolley, pocket: always

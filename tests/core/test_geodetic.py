@@ -28,8 +28,12 @@ def test_the_first_fix_is_the_origin_and_others_lie_where_pymap3d_puts_them() ->
     frame = FixFrame()
     first = frame.metric(GeoFix(1.0, LAT0, LON0, 3.0, heading=0.5, sigma_heading=0.1))
     assert (first.x, first.y, first.sigma_m, first.heading, first.sigma_heading) == (
-        0.0, 0.0, 3.0, 0.5, 0.1,
-    )  # fmt: skip
+        0.0,
+        0.0,
+        3.0,
+        0.5,
+        0.1,
+    )
     assert frame.anchor == [LAT0, LON0] and frame.kind == "geodetic"
     lat, lon = 51.7611, -1.2402  # about 1 km north, 1.2 km east
     east, north, _ = pymap3d.geodetic2enu(lat, lon, 0.0, LAT0, LON0, 0.0)

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from ionet.core.ionet_method import trajectory_of
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import track
+from ionet.core.tracker import track, trajectory_of
 from ionet.core.with_fixes import FixPlan, absolute_ate, draw_fixes
 
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ionet.core.baselines.ionet_method import ionet
 from ionet.core.baselines.still import still
 from ionet.core.integrate import Trajectory
-from ionet.core.ionet_method import ionet
 from ionet.core.labels import positions_at
 from ionet.core.readers import find_recordings
 from ionet.core.resample import resample_recording_segments

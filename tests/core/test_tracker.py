@@ -10,14 +10,13 @@ import numpy as np
 import pytest
 
 from ionet.core.filter import Fix
-from ionet.core.ionet_method import trajectory_of
 from ionet.core.late_fixes import StrideLog
 from ionet.core.metrics import compare, score
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.stops import insert_rests
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track
+from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track, trajectory_of
 from ionet.core.windows import windows_at
 
 
@@ -371,8 +370,11 @@ def test_after_a_rest_the_model_sees_the_walk_of_before_unless_the_phone_was_put
         t, x = with_rest(walk, cut, up)
         jobs = Tracker(registry, "handheld").push(t, x)
         ends = np.rint(np.array([j.t for j in jobs]) * 100).astype(int)
-        go = next(i for i, j in enumerate(jobs) if i and j.moving and not jobs[i - 1].moving
-                  and j.t > cut / 100 + 10)  # fmt: skip
+        go = next(
+            i
+            for i, j in enumerate(jobs)
+            if i and j.moving and not jobs[i - 1].moving and j.t > cut / 100 + 10
+        )
         raw = [x[e - 199 : e + 1].astype(np.float32) for e in ends[go : go + 25]]
         seen = [j.window for j in jobs[go : go + 25]]
         assert np.array_equal(seen[20], raw[20])  # the rest has left the window
@@ -403,8 +405,10 @@ def test_fixes_stream_bit_for_bit_as_in_one_batch(registry: ModelRegistry, walk:
     """Fixes interleaved at random frame boundaries, each sent before its time arrives, give
     the batch's poses (REST's)."""
     rng = np.random.default_rng(5)
-    fixes = [Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
-             for t in (2.0, 9.5, 16.0, 22.0)]  # fmt: skip
+    fixes = [
+        Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
+        for t in (2.0, 9.5, 16.0, 22.0)
+    ]
     batch = track(registry, walk.t, walk.imu, fixes=fixes)
     assert batch.counters["fixes_used"] + batch.counters["fixes_rejected"] == 4
     for seed in range(3):
@@ -428,8 +432,10 @@ def test_a_late_fix_is_applied_at_its_own_time_as_the_batch_applies_it(
     """Fixes that arrive 0.5-7.5 s after their time, at random frame boundaries: from each
     arrival on the stream's poses are the batch's that knew every fix from the start."""
     rng = np.random.default_rng(7)
-    fixes = [Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
-             for t in (2.0, 9.5, 16.0, 22.0)]  # fmt: skip
+    fixes = [
+        Fix(float(t), float(rng.normal(0, 20)), float(rng.normal(0, 20)), 3.0)
+        for t in (2.0, 9.5, 16.0, 22.0)
+    ]
     delays = (0.5, 3.0, 7.5, 1.0)
     batch = track(registry, walk.t, walk.imu, fixes=fixes).poses
     for seed in range(3):

@@ -31,5 +31,9 @@ def test_fixes_spread_over_a_walk_give_the_rotation_and_its_sigma() -> None:
     assert abs(fit.angle - turn) < 3 * sigmas[-1] < 0.1
     assert all(b < a for a, b in itertools.pairwise(sigmas))  # shrinks
     x, y, _ = fit.place(42.0, 2.0 * math.sin(7))
-    assert math.hypot(x - (40.0 + c * 42.0 - s * 2 * math.sin(7)),
-                      y - (-7.0 + s * 42.0 + c * 2 * math.sin(7))) < 1.5  # fmt: skip
+    assert (
+        math.hypot(
+            x - (40.0 + c * 42.0 - s * 2 * math.sin(7)), y - (-7.0 + s * 42.0 + c * 2 * math.sin(7))
+        )
+        < 1.5
+    )

@@ -47,24 +47,33 @@ def prometheus_server(
     config.write_text(
         json.dumps(  # JSON is YAML: no YAML writer is needed
             {
-                "global": {"scrape_interval": "1s", "scrape_timeout": "900ms",
-                           "evaluation_interval": "1s"},
+                "global": {
+                    "scrape_interval": "1s",
+                    "scrape_timeout": "900ms",
+                    "evaluation_interval": "1s",
+                },
                 "rule_files": [str(p) for p in rule_files],
                 "scrape_configs": [
-                    {"job_name": "ionet", "metrics_path": "/metrics",
-                     "static_configs": [{"targets": [target]}]}
+                    {
+                        "job_name": "ionet",
+                        "metrics_path": "/metrics",
+                        "static_configs": [{"targets": [target]}],
+                    }
                 ],
             },
             indent=2,
         )
-    )  # fmt: skip
+    )
     storage = tmp / "tsdb"
     storage.mkdir()
     cmd = [
-        binary, f"--config.file={config}", f"--storage.tsdb.path={storage}",
-        f"--web.listen-address={HOST}:{port}", "--storage.tsdb.retention.time=1h",
+        binary,
+        f"--config.file={config}",
+        f"--storage.tsdb.path={storage}",
+        f"--web.listen-address={HOST}:{port}",
+        "--storage.tsdb.retention.time=1h",
         "--log.level=warn",
-    ]  # fmt: skip
+    ]
     base, log = f"http://{HOST}:{port}", tmp / "prometheus.log"
     with running(cmd, log, f"{base}/-/ready", timeout=60) as proc:
         yield Prometheus(base, proc, log)
@@ -185,10 +194,11 @@ async def _run_all(base_ws: str, scripts: list[Script], max_s: float) -> list[Ou
     stop_at = asyncio.get_running_loop().time() + max_s
     outcomes = [Outcome(s.device_id) for s in scripts]
     await asyncio.wait_for(
-        asyncio.gather(*(_run_device(base_ws, s, stop_at, o)
-                         for s, o in zip(scripts, outcomes, strict=True))),
+        asyncio.gather(
+            *(_run_device(base_ws, s, stop_at, o) for s, o in zip(scripts, outcomes, strict=True))
+        ),
         max_s + 30,
-    )  # fmt: skip
+    )
     return outcomes
 
 

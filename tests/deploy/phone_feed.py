@@ -67,9 +67,11 @@ async def open_page(dt: DevTools, base: str, width: int) -> None:
     await dt.call("Page.enable")
     await dt.call(
         "Emulation.setDeviceMetricsOverride",
-        width=width, height=PHONE[1] if width < 800 else LAPTOP[1], deviceScaleFactor=1,
+        width=width,
+        height=PHONE[1] if width < 800 else LAPTOP[1],
+        deviceScaleFactor=1,
         mobile=width < 800,
-    )  # fmt: skip
+    )
     await dt.call("Page.navigate", url=base + "/")
     await dt.wait_for("document.readyState === 'complete' && typeof state === 'object'", 15)
 

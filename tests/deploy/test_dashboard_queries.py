@@ -197,8 +197,11 @@ def test_provoked_error_drop_and_switch_were_counted(run: Run) -> None:
 def test_http_panels_show_requests_by_route_template(run: Run) -> None:
     got = run.prom.query("sum by (route, status) (rate(ionet_http_requests_total[1m]))", at=run.at)
     seen = {(r["metric"]["route"], r["metric"]["status"]) for r in got}
-    want = {("/v1/trajectory", "200"), ("/v1/devices/{device_id}/poses", "404"),
-            ("/metrics", "200")}  # fmt: skip
+    want = {
+        ("/v1/trajectory", "200"),
+        ("/v1/devices/{device_id}/poses", "404"),
+        ("/metrics", "200"),
+    }
     assert want <= seen, seen
 
 

@@ -22,6 +22,7 @@ import yaml
 from ionet_stack import DASHBOARD, DEPLOY, ROOT
 
 from ionet.api.settings import Settings
+from metric_contract import HISTOGRAMS, METRIC_NAMES
 
 K8S = DEPLOY / "k8s"
 COMPOSE = DEPLOY / "docker-compose.yml"
@@ -33,21 +34,6 @@ DOCKERIGNORE = ROOT / ".dockerignore"
 PER_CORE = Settings.model_fields["sessions_per_core"].default
 DATASOURCE_UID = "ionet-prometheus"
 HEALTH, READY, METRICS = "/healthz", "/readyz", "/metrics"
-
-# The service's metric contract (ionet/api/prometheus.py); histograms expose _bucket/_sum/_count.
-HISTOGRAMS = {
-    "ionet_pose_latency_seconds", "ionet_queue_wait_seconds", "ionet_inference_seconds",
-    "ionet_batch_size", "ionet_http_request_duration_seconds",
-}  # fmt: skip
-SERIES = {
-    "ionet_sessions", "ionet_samples_total", "ionet_samples_dropped_total",
-    "ionet_windows_total", "ionet_poses_total", "ionet_poses_dropped_total",
-    "ionet_errors_total", "ionet_attachment_switches_total", "ionet_capacity_sessions",
-    "ionet_stream_throttled_seconds_total", "ionet_windows_abandoned_total",
-    "ionet_checkpoints_total", "ionet_state_store_up", "ionet_http_requests_total",
-    "ionet_build_info", "ionet_model_info", "ionet_loop_occupancy",
-}  # fmt: skip
-METRIC_NAMES = HISTOGRAMS | SERIES
 
 
 # --------------------------------------------------------------------------- YAML
@@ -192,18 +178,35 @@ def test_dockerignore_keeps_what_the_build_needs() -> None:
             pat = pat.lstrip("!").rstrip("/")
             pure = PurePosixPath(path)
             candidates = [path, *(str(p) for p in pure.parents if str(p) != ".")]
-            if any(fnmatch.fnmatch(c, pat) or fnmatch.fnmatch(c, pat.replace("**/", ""))
-                   for c in candidates):  # fmt: skip
+            if any(
+                fnmatch.fnmatch(c, pat) or fnmatch.fnmatch(c, pat.replace("**/", ""))
+                for c in candidates
+            ):
                 hit = not neg
         return hit
 
-    for needed in ["pyproject.toml", "setup.py", "README.md", "LICENSE", "requirements.lock",
-                   "requirements-build.lock", "service/ionet/__init__.py",
-                   "service/ionet/api/app.py", "models/manifest.json",
-                   "clients/web/index.html", "clients/web/app.js"]:  # fmt: skip
+    for needed in [
+        "pyproject.toml",
+        "setup.py",
+        "README.md",
+        "LICENSE",
+        "requirements.lock",
+        "requirements-build.lock",
+        "service/ionet/__init__.py",
+        "service/ionet/api/app.py",
+        "models/manifest.json",
+        "clients/web/index.html",
+        "clients/web/app.js",
+    ]:
         assert not ignored(needed), f".dockerignore excludes {needed}"
-    for heavy in [".venv/bin/python", ".git/HEAD", "tests/conftest.py", "out/x", "runs/x",
-                  "clients/python/pyproject.toml"]:  # fmt: skip
+    for heavy in [
+        ".venv/bin/python",
+        ".git/HEAD",
+        "tests/conftest.py",
+        "out/x",
+        "runs/x",
+        "clients/python/pyproject.toml",
+    ]:
         assert ignored(heavy), f".dockerignore lets {heavy} into the build context"
 
 
@@ -231,8 +234,9 @@ def test_compose_services_and_ports() -> None:
     context = (DEPLOY / ionet["build"]["context"]).resolve()
     assert (context / ionet["build"].get("dockerfile", "Dockerfile")) == DOCKERFILE
     port = exposed_port()
-    assert f"{port}:{port}" in [str(p).rsplit(":", 2)[-2] + ":" + str(p).rsplit(":", 1)[-1]
-                                for p in ionet["ports"]]  # fmt: skip
+    assert f"{port}:{port}" in [
+        str(p).rsplit(":", 2)[-2] + ":" + str(p).rsplit(":", 1)[-1] for p in ionet["ports"]
+    ]
     env = {k: str(v) for k, v in ionet.get("environment", {}).items()}
     check_ionet_env(env, "docker-compose.yml")
     assert int(env.get("IONET_PORT", port)) == port
@@ -310,11 +314,35 @@ def dashboard() -> dict:
 
 
 PROMQL_WORDS = {
-    "sum", "by", "rate", "histogram_quantile", "or", "vector", "le", "model", "code",
-    "reason", "job", "up", "and", "on", "without", "max", "min", "avg", "increase",
-    "label_values", "bool", "result", "count", "route", "status", "version", "precision",
+    "sum",
+    "by",
+    "rate",
+    "histogram_quantile",
+    "or",
+    "vector",
+    "le",
+    "model",
+    "code",
+    "reason",
+    "job",
+    "up",
+    "and",
+    "on",
+    "without",
+    "max",
+    "min",
+    "avg",
+    "increase",
+    "label_values",
+    "bool",
+    "result",
+    "count",
+    "route",
+    "status",
+    "version",
+    "precision",
     "sha256",
-}  # fmt: skip
+}
 
 
 def metric_names(expr: str) -> set[str]:
@@ -370,8 +398,18 @@ def test_dashboard_panels_cover_the_metric_contract() -> None:
                 assert not re.search(rf"\b{hist}\b(?!_)", t["expr"]), t["expr"]
     assert used == METRIC_NAMES, f"no panel for {sorted(METRIC_NAMES - used)}"
     titles = " ".join(p["title"].lower() for p in panels)
-    for word in ("latency", "queue", "inference", "batch", "sessions", "errors", "dropped",
-                 "switches", "windows", "poses"):  # fmt: skip
+    for word in (
+        "latency",
+        "queue",
+        "inference",
+        "batch",
+        "sessions",
+        "errors",
+        "dropped",
+        "switches",
+        "windows",
+        "poses",
+    ):
         assert word in titles, word
     latency = next(p for p in panels if p["title"].startswith("Pose latency ("))
     exprs = [t["expr"] for t in latency["targets"]]
@@ -390,7 +428,8 @@ def test_kustomization_lists_every_manifest() -> None:
     for folder in folders:  # a component of its own (Redis), with its own kustomization
         (sub,) = load_yaml(K8S / folder / "kustomization.yaml")
         assert set(sub["resources"]) == {p.name for p in (K8S / folder).glob("*.yaml")} - {
-            "kustomization.yaml"}  # fmt: skip
+            "kustomization.yaml"
+        }
     (image,) = kust["images"]
     assert container()["image"].split(":")[0] == image["name"]
 
@@ -434,8 +473,11 @@ def test_sessions_survive_on_kubernetes() -> None:
     # At most what the pod's CPUs serve: the measured capacity per core (benchmarks.md).
     cpus = int(c["resources"]["limits"]["cpu"])
     assert int(data["IONET_MAX_SESSIONS"]) <= cpus * PER_CORE
-    redis = {d["kind"]: d for d in load_yaml(K8S / "redis" / "deployment.yaml")
-             + load_yaml(K8S / "redis" / "service.yaml")}  # fmt: skip
+    redis = {
+        d["kind"]: d
+        for d in load_yaml(K8S / "redis" / "deployment.yaml")
+        + load_yaml(K8S / "redis" / "service.yaml")
+    }
     svc = redis["Service"]
     host, port = data["IONET_STATE_URL"].removeprefix("redis://").split("/")[0].split(":")
     assert (host, int(port)) == (svc["metadata"]["name"], svc["spec"]["ports"][0]["port"])
@@ -467,6 +509,9 @@ def test_service_hpa_and_pdb_select_the_deployment() -> None:
     pdb = k8s()["PodDisruptionBudget"]
     assert pdb["spec"]["selector"]["matchLabels"].items() <= labels.items()
     assert pdb["spec"]["minAvailable"] < hpa["spec"]["minReplicas"]
-    namespaces = {d["metadata"].get("namespace") for k, d in k8s().items()
-                  if k not in ("Namespace", "Kustomization")}  # fmt: skip
+    namespaces = {
+        d["metadata"].get("namespace")
+        for k, d in k8s().items()
+        if k not in ("Namespace", "Kustomization")
+    }
     assert namespaces == {k8s()["Namespace"]["metadata"]["name"]}

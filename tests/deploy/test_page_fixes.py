@@ -46,8 +46,12 @@ def rest(base: str, sent_t: list[float], rows: np.ndarray, fixes: list[dict]) ->
     """POST /v1/trajectory of the samples the page sent (binary frames: float32 values)."""
     values = rows[: len(sent_t), 1:].astype(np.float32).astype(np.float64)
     samples = np.column_stack([sent_t, values]).tolist()
-    r = httpx.post(base + "/v1/trajectory", json={"samples": samples, "fixes": fixes},
-                   timeout=60, trust_env=False)  # fmt: skip
+    r = httpx.post(
+        base + "/v1/trajectory",
+        json={"samples": samples, "fixes": fixes},
+        timeout=60,
+        trust_env=False,
+    )
     assert r.status_code == 200, r.text
     return r.json()
 
@@ -73,8 +77,10 @@ async def walk_with_a_fix(
         dt = DevTools(ws)
         await open_page(dt, base, width)
         default = await dt.js("document.getElementById('fix-sigma').value")
-        await dt.js(FEED + f"document.getElementById('device').value = 'fix-{width}';"
-                    f"document.getElementById('fix-sigma').value = '{SIGMA}';")  # fmt: skip
+        await dt.js(
+            FEED + f"document.getElementById('device').value = 'fix-{width}';"
+            f"document.getElementById('fix-sigma').value = '{SIGMA}';"
+        )
         await dt.js(start_and_feed(events[:half]))
         await dt.wait_for(f"window.fed === {half} && {ALL_SENT}", 120, PROGRESS)
         # The feed pauses: once the page has every pose of what it sent, the plot stays still.
@@ -157,8 +163,11 @@ def test_a_tap_on_the_plot_is_a_fix_the_server_applies(tmp_path: Path, width: in
     # The page: the end's counters, the readouts, the log of the change.
     assert "fixes 1 used, 0 rejected" in got["log"], got["log"]
     last = poses[-1]
-    major = math.sqrt(max(np.linalg.eigvalsh([[last["cov"][0], last["cov"][1]],
-                                               [last["cov"][1], last["cov"][2]]])))  # fmt: skip
+    major = math.sqrt(
+        max(
+            np.linalg.eigvalsh([[last["cov"][0], last["cov"][1]], [last["cov"][1], last["cov"][2]]])
+        )
+    )
     assert got["sigma"] == f"±{major:.1f} m"
     assert got["frame"] == f"world since {first['t']:.1f} s"
     assert f"poses now in the world frame from t {first['t']:.2f} s" in got["log"], got["log"]

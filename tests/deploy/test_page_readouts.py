@@ -31,8 +31,15 @@ async def headings_shown(devtools: str, base: str) -> list[str]:
         await dt.js("resetTrack()")  # what Start does before the first pose
         shown = []
         for i, deg in enumerate(HEADINGS):
-            pose = {"type": "pose", "t": 2 + i / 10, "x": 0, "y": 0, "psi": math.radians(deg),
-                    "attachment": "handheld", "moving": True}  # fmt: skip
+            pose = {
+                "type": "pose",
+                "t": 2 + i / 10,
+                "x": 0,
+                "y": 0,
+                "psi": math.radians(deg),
+                "attachment": "handheld",
+                "moving": True,
+            }
             await dt.js(f"onMessage({json.dumps(pose)})")
             shown.append(await dt.js("document.getElementById('s-psi').textContent"))
         return shown

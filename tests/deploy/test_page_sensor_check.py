@@ -31,11 +31,14 @@ async def start_without_sensors(devtools: str, base: str, no_events: bool) -> di
         if no_events:  # sensors overridden and never given a reading: no event at all
             for kind in SENSORS:
                 await dt.call("Emulation.setSensorOverrideEnabled", enabled=True, type=kind)
-        await dt.js("document.getElementById('device').value = 'laptop';"
-                    "document.getElementById('start').click()")  # fmt: skip
+        await dt.js(
+            "document.getElementById('device').value = 'laptop';"
+            "document.getElementById('start').click()"
+        )
         await dt.wait_for(f"({SHOWN})('sensor-warning')", 30, LOG)
-        await dt.wait_for("document.getElementById('s-status').textContent.startsWith('closed')",
-                          30, LOG)  # fmt: skip
+        await dt.wait_for(
+            "document.getElementById('s-status').textContent.startsWith('closed')", 30, LOG
+        )
         out = {
             "warning": await dt.js("document.getElementById('sensor-warning').innerText"),
             "frame": await dt.js("document.getElementById('s-frame').textContent"),

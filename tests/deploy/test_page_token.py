@@ -28,9 +28,11 @@ LOG = "document.getElementById('log').innerText"
 async def click_start(dt: DevTools, source: str) -> None:
     # A click on a disabled Start does nothing, and the waits after it would only time out.
     # For a CSV or a watch, Start sets `state.running` before the click returns.
-    started = await dt.js(f"{{ const s = document.getElementById('source'); s.value = '{source}';"
-                          "s.dispatchEvent(new Event('change'));"
-                          "document.getElementById('start').click(); state.running }")  # fmt: skip
+    started = await dt.js(
+        f"{{ const s = document.getElementById('source'); s.value = '{source}';"
+        "s.dispatchEvent(new Event('change'));"
+        "document.getElementById('start').click(); state.running }"
+    )
     assert started, f"Start did nothing for {source}: {await dt.js(LOG)}"
 
 

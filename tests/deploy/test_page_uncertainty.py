@@ -31,8 +31,11 @@ def cov_of(major: float, minor: float, angle_deg: float) -> list[float]:
 
 # (semi-axes and angle, the readout). The first two are drawn and measured; the third's
 # ellipse is larger than the default view, which must grow to hold it.
-ELLIPSES = [((0.6, 0.3, 0.0), "±0.6 m"), ((0.66, 0.3, 30.0), "±0.7 m"),
-            ((12.0, 4.0, -50.0), "±12.0 m")]  # fmt: skip
+ELLIPSES = [
+    ((0.6, 0.3, 0.0), "±0.6 m"),
+    ((0.66, 0.3, 30.0), "±0.7 m"),
+    ((12.0, 4.0, -50.0), "±12.0 m"),
+]
 TINT = 16  # blue minus red of a pixel under the handheld ellipse's fill (white or grid: <= 6)
 
 
@@ -45,20 +48,31 @@ async def ellipses_drawn(devtools: str, base: str) -> list[dict[str, Any]]:
         await dt.js("resetTrack()")  # what Start does before the first pose
         shown = []
         for i, ((major, minor, angle), _) in enumerate(ELLIPSES):
-            pose = {"type": "pose", "t": 2 + i / 10, "x": 0.0, "y": 0.0, "psi": math.pi / 2,
-                    "attachment": "handheld", "moving": True, "cov": cov_of(major, minor, angle),
-                    "sigma_heading": 0.1, "frame": "local"}  # fmt: skip
+            pose = {
+                "type": "pose",
+                "t": 2 + i / 10,
+                "x": 0.0,
+                "y": 0.0,
+                "psi": math.pi / 2,
+                "attachment": "handheld",
+                "moving": True,
+                "cov": cov_of(major, minor, angle),
+                "sigma_heading": 0.1,
+                "frame": "local",
+            }
             await dt.js(f"state.poses = []; onMessage({json.dumps(pose)})")
-            shown.append(await dt.js(
-                "(() => { const c = document.getElementById('plot');"
-                " const labels = drawTrack(c, state.poses, state.fixes);"
-                " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height);"
-                " const tint = []; for (let i = 0; i < d.data.length; i += 4)"
-                "   tint.push(d.data[i + 2] - d.data[i]);"
-                " return {labels, tint, w: c.width, h: c.height, view: drawnView.view,"
-                "  sigma: document.getElementById('s-sigma').textContent,"
-                "  frame: document.getElementById('s-posframe').textContent}; })()"
-            ))  # fmt: skip
+            shown.append(
+                await dt.js(
+                    "(() => { const c = document.getElementById('plot');"
+                    " const labels = drawTrack(c, state.poses, state.fixes);"
+                    " const d = c.getContext('2d').getImageData(0, 0, c.width, c.height);"
+                    " const tint = []; for (let i = 0; i < d.data.length; i += 4)"
+                    "   tint.push(d.data[i + 2] - d.data[i]);"
+                    " return {labels, tint, w: c.width, h: c.height, view: drawnView.view,"
+                    "  sigma: document.getElementById('s-sigma').textContent,"
+                    "  frame: document.getElementById('s-posframe').textContent}; })()"
+                )
+            )
         return shown
 
 
@@ -90,8 +104,10 @@ def test_page_draws_the_latest_poses_sigma_ellipse(tmp_path: Path) -> None:
 
 
 # Two fixes: one near the origin measured, one far off that the view must grow to hold.
-FIXES = [{"type": "fix", "t": 2.0, "x": -0.8, "y": 0.8, "sigma_m": 0.6},
-         {"type": "fix", "t": 2.0, "x": 4.0, "y": -3.0, "sigma_m": 1.5}]  # fmt: skip
+FIXES = [
+    {"type": "fix", "t": 2.0, "x": -0.8, "y": 0.8, "sigma_m": 0.6},
+    {"type": "fix", "t": 2.0, "x": 4.0, "y": -3.0, "sigma_m": 1.5},
+]
 RING = 90  # points around a circle
 
 
@@ -101,9 +117,18 @@ async def fixes_drawn(devtools: str, base: str) -> dict[str, Any]:
     async with connect(devtools, max_size=None, proxy=None) as ws:
         dt = DevTools(ws)
         await open_page(dt, base, PHONE[0])
-        pose = {"type": "pose", "t": 2.0, "x": 0.0, "y": 0.0, "psi": 0.0,
-                "attachment": "handheld", "moving": True, "cov": [0.01, 0.0, 0.01],
-                "sigma_heading": 0.1, "frame": "local"}  # fmt: skip
+        pose = {
+            "type": "pose",
+            "t": 2.0,
+            "x": 0.0,
+            "y": 0.0,
+            "psi": 0.0,
+            "attachment": "handheld",
+            "moving": True,
+            "cov": [0.01, 0.0, 0.01],
+            "sigma_heading": 0.1,
+            "frame": "local",
+        }
         await dt.js(
             f"resetTrack(); onMessage({json.dumps(pose)}); state.fixes = {json.dumps(FIXES)}"
         )
@@ -114,10 +139,14 @@ async def fixes_drawn(devtools: str, base: str) -> dict[str, Any]:
         points = {
             "arms": [(cx + dx, cy + dy) for dx in (-4, 4) for dy in (-4, 4)],
             "between": [(cx + 4, cy), (cx - 4, cy), (cx, cy + 4), (cx, cy - 4)],
-            **{f"ring {k}": [(cx + k * radius * math.cos(a), cy + k * radius * math.sin(a))
-                             for a in np.linspace(0, 2 * math.pi, RING, endpoint=False)]
-               for k in (0.6, 1.0, 1.5)},
-        }  # fmt: skip
+            **{
+                f"ring {k}": [
+                    (cx + k * radius * math.cos(a), cy + k * radius * math.sin(a))
+                    for a in np.linspace(0, 2 * math.pi, RING, endpoint=False)
+                ]
+                for k in (0.6, 1.0, 1.5)
+            },
+        }
         got = {}
         for name, where in points.items():
             pixels = [[round(x), round(y)] for x, y in where]

@@ -134,8 +134,10 @@ async def server_csv(poses: list[dict[str, Any]]) -> str:
 
 def parsed(csv: str) -> list[list[Any]]:
     header, *rows = (line.split(",") for line in csv.splitlines())
-    return [header, *([*map(float, r[:4]), r[4], int(r[5]), *map(float, r[6:10]), int(r[10])]
-                      for r in rows)]  # fmt: skip
+    return [
+        header,
+        *([*map(float, r[:4]), r[4], int(r[5]), *map(float, r[6:10]), int(r[10])] for r in rows),
+    ]
 
 
 @pytest.mark.parametrize(
@@ -156,8 +158,9 @@ def test_phone_page_streams_motion_events_as_rest(
         # The page sends float32 values (binary frames): REST gets the same samples.
         values = rows[:, 1:].astype(np.float32).astype(np.float64)
         samples = np.column_stack([sent_t, values])
-        r = httpx.post(base + "/v1/trajectory", json={"samples": samples.tolist()},
-                       timeout=60, trust_env=False)  # fmt: skip
+        r = httpx.post(
+            base + "/v1/trajectory", json={"samples": samples.tolist()}, timeout=60, trust_env=False
+        )
         assert r.status_code == 200, r.text
         want = r.json()["poses"]
     name = f"phone-{width}.png"
@@ -175,8 +178,10 @@ def test_phone_page_streams_motion_events_as_rest(
     p = np.array([[q["t"], q["x"], q["y"], q["psi"]] for q in poses])
     w = np.array([[q["t"], q["x"], q["y"], q["psi"]] for q in want])
     worst = float(np.abs(p - w).max())
-    print(f"page vs REST ({'inverted' if inverted else 'w3c'}, {width} px): "
-          f"{len(p)} poses, max |difference| {worst:.3g}")  # fmt: skip
+    print(
+        f"page vs REST ({'inverted' if inverted else 'w3c'}, {width} px): "
+        f"{len(p)} poses, max |difference| {worst:.3g}"
+    )
     np.testing.assert_allclose(p, w, rtol=0, atol=1e-5)
     assert [q["attachment"] for q in poses] == [q["attachment"] for q in want]
     assert got["overflow"] <= 0, f"the page is wider than {width} px"
@@ -195,8 +200,9 @@ def test_phone_page_streams_motion_events_as_rest(
     (feature,) = got["geojson"]["features"]
     assert got["geojson"]["type"] == "FeatureCollection" and feature["type"] == "Feature"
     assert feature["geometry"] == {
-        "type": "LineString", "coordinates": [[q["x"], q["y"]] for q in poses]
-    }  # fmt: skip
+        "type": "LineString",
+        "coordinates": [[q["x"], q["y"]] for q in poses],
+    }
     props = feature["properties"]
     assert props["device_id"] == f"phone-{width}" and props["t"] == [q["t"] for q in poses]
     assert "local metric" in props["frame"] and "not longitude/latitude" in props["frame"]
@@ -209,18 +215,25 @@ async def engine_rows(devtools: str, base: str) -> list[list[float]]:
     async with connect(devtools, max_size=None, proxy=None) as ws:
         dt = DevTools(ws)
         await open_page(dt, base, 360)
-        readings = {"accelerometer": (0.5, 4.0, 9.0), "linear-acceleration": (0.0, 0.0, 0.0),
-                    "gravity": (0.5, 4.0, 9.0), "gyroscope": (0.1, 0.2, 0.3)}  # fmt: skip
+        readings = {
+            "accelerometer": (0.5, 4.0, 9.0),
+            "linear-acceleration": (0.0, 0.0, 0.0),
+            "gravity": (0.5, 4.0, 9.0),
+            "gyroscope": (0.1, 0.2, 0.3),
+        }
         for kind, (x, y, z) in readings.items():
             await dt.call("Emulation.setSensorOverrideEnabled", enabled=True, type=kind)
             await dt.call(
-                "Emulation.setSensorOverrideReadings", type=kind,
+                "Emulation.setSensorOverrideReadings",
+                type=kind,
                 reading={"xyz": {"x": x, "y": y, "z": z}},
-            )  # fmt: skip
-        await dt.js("state.rows = []; const push = Link.prototype.push;"
-                    "Link.prototype.push = function (rows) { state.rows.push(...rows);"
-                    " push.call(this, rows); };"
-                    "document.getElementById('start').click()")  # fmt: skip
+            )
+        await dt.js(
+            "state.rows = []; const push = Link.prototype.push;"
+            "Link.prototype.push = function (rows) { state.rows.push(...rows);"
+            " push.call(this, rows); };"
+            "document.getElementById('start').click()"
+        )
         await dt.wait_for("state.rows.length >= 20", 30)
         rows = await dt.js("state.rows")
         await dt.js("document.getElementById('stop').click()")

@@ -104,7 +104,11 @@ def test_stops_table_has_a_row_per_sequence_and_method() -> None:
     records = [record("a/1", "ionet", 1.0, still_min=0.5, still_m_per_min=0.02)]
     lines = stops_table(records).splitlines()
     assert lines[0].split() == [
-        "sequence", "method", "still_min", "still_m_per_min", "rest_added_max_m",
+        "sequence",
+        "method",
+        "still_min",
+        "still_m_per_min",
+        "rest_added_max_m",
         "rest_ate_growth_pct",
-    ]  # fmt: skip
+    ]
     assert lines[2].split() == ["a/1", "ionet", "0.50", "0.02", "0.00", "0.00"]

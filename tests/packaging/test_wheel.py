@@ -79,9 +79,13 @@ def test_wheel_ships_every_file_of_models(installed: Path) -> None:
         "print(json.dumps(sorted(p.name for p in d.iterdir())))\n"
     )
     out = subprocess.run(
-        [installed / "python", "-c", code], capture_output=True, text=True, env=clean_env(),
-        cwd=installed, check=True,
-    )  # fmt: skip
+        [installed / "python", "-c", code],
+        capture_output=True,
+        text=True,
+        env=clean_env(),
+        cwd=installed,
+        check=True,
+    )
     checkpoints = {".pt", ".pth", ".ckpt"}
     shipped = {
         p.name for p in (ROOT / "models").iterdir() if p.is_file() and p.suffix not in checkpoints
@@ -121,9 +125,13 @@ def test_installed_cli_explains_what_the_runtime_leaves_out(
 
     def ionet(*args: str) -> subprocess.CompletedProcess[str]:
         return subprocess.run(
-            [installed / "ionet", *args], capture_output=True, text=True, env=clean_env(),
-            cwd=tmp_path, timeout=120,
-        )  # fmt: skip
+            [installed / "ionet", *args],
+            capture_output=True,
+            text=True,
+            env=clean_env(),
+            cwd=tmp_path,
+            timeout=120,
+        )
 
     replay = ionet("replay", "--data", str(csv))  # the client is a distribution of its own
     assert replay.returncode == 1 and "Traceback" not in replay.stderr

@@ -100,11 +100,19 @@ def test_export_writes_the_classifier_with_its_features_in_the_graph(tmp_path: P
     rng = np.random.default_rng(0)
     mean, std = rng.normal(size=n).tolist(), rng.uniform(0.5, 2.0, size=n).tolist()
     summary = {
-        "config": {"hidden": 8}, "classes": ["handheld", "pocket", "handbag", "trolley"],
-        "features": list(FEATURE_NAMES), "feature_mean": mean, "feature_std": std,
-        "switch_windows": 10, "best_epoch": 3, "train_windows_per_class": {}, "splits": {},
-        "val": {}, "test": {}, "train_seconds": 1.0,
-    }  # fmt: skip
+        "config": {"hidden": 8},
+        "classes": ["handheld", "pocket", "handbag", "trolley"],
+        "features": list(FEATURE_NAMES),
+        "feature_mean": mean,
+        "feature_std": std,
+        "switch_windows": 10,
+        "best_epoch": 3,
+        "train_windows_per_class": {},
+        "splits": {},
+        "val": {},
+        "test": {},
+        "train_seconds": 1.0,
+    }
     run = tmp_path / "run"
     run.mkdir()
     torch.save({"state_dict": mlp.state_dict(), "summary": summary}, run / CHECKPOINT)

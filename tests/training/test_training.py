@@ -214,7 +214,7 @@ def test_train_options_default_to_the_config() -> None:
     from dataclasses import fields
 
     from ionet.cli import build_parser
-    from ionet.training.command import CONFIG_OPTIONS
+    from ionet.training.train_command import CONFIG_OPTIONS
 
     args = build_parser(["train"]).parse_args(["train", "--out", "x"])
     default = TrainConfig()

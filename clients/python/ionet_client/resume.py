@@ -25,8 +25,13 @@ from ionet_client.errors import IonetError, ServiceUnavailable, StreamClosed
 from ionet_client.stream import Initial, StreamClient, connect
 from ionet_client.wire import Rows, rows_of
 
-RECONNECT_CODES = {None, CloseCode.ABNORMAL_CLOSURE, CloseCode.INTERNAL_ERROR,
-                   CloseCode.SERVICE_RESTART, CloseCode.TRY_AGAIN_LATER}  # fmt: skip
+RECONNECT_CODES = {
+    None,
+    CloseCode.ABNORMAL_CLOSURE,
+    CloseCode.INTERNAL_ERROR,
+    CloseCode.SERVICE_RESTART,
+    CloseCode.TRY_AGAIN_LATER,
+}
 # Reconnect attempts: 0.1 s doubling to 5 s at most, 12 in all (about 40 s).
 RESUME_BACKOFF = Backoff(initial=0.1, factor=2.0, maximum=5.0, attempts=12)
 
@@ -69,9 +74,17 @@ class ResumingStream:
         delays = retries.delays()
         while True:
             try:
-                client = await connect(self.url, self.device_id, self.attachment, self.initial,
-                                       self.binary, NO_RETRY, resume=resume,
-                                       token=self.token, **self.ws_options)  # fmt: skip
+                client = await connect(
+                    self.url,
+                    self.device_id,
+                    self.attachment,
+                    self.initial,
+                    self.binary,
+                    NO_RETRY,
+                    resume=resume,
+                    token=self.token,
+                    **self.ws_options,
+                )
                 break
             except ServiceUnavailable:
                 delay = next(delays, None)

@@ -33,10 +33,16 @@ STREAM_PATH = "/v1/stream"
 # or this one once restarted, takes the stream).
 RETRY_CODES = frozenset({"not_ready", "overloaded", "draining"})
 # Closes that a reconnect may cure: going away, abnormal, internal, restart, try again, gateway.
-RETRY_CLOSES = frozenset({
-    CloseCode.GOING_AWAY, CloseCode.ABNORMAL_CLOSURE, CloseCode.INTERNAL_ERROR,
-    CloseCode.SERVICE_RESTART, CloseCode.TRY_AGAIN_LATER, CloseCode.BAD_GATEWAY,
-})  # fmt: skip
+RETRY_CLOSES = frozenset(
+    {
+        CloseCode.GOING_AWAY,
+        CloseCode.ABNORMAL_CLOSURE,
+        CloseCode.INTERNAL_ERROR,
+        CloseCode.SERVICE_RESTART,
+        CloseCode.TRY_AGAIN_LATER,
+        CloseCode.BAD_GATEWAY,
+    }
+)
 Initial = tuple[float, float, float]
 
 

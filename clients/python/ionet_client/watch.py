@@ -95,8 +95,11 @@ async def watch(
     """
     full = watch_url(url, device_id, since)
     # No ping timeout: a pong waits behind the poses a slow reader has not taken yet.
-    options: dict[str, Any] = {"compression": None, "ping_timeout": None,
-                               **with_token(ws_options, token)}  # fmt: skip
+    options: dict[str, Any] = {
+        "compression": None,
+        "ping_timeout": None,
+        **with_token(ws_options, token),
+    }
     try:
         ws = await ws_connect(full, **options)
     except (TimeoutError, OSError, InvalidHandshake) as err:

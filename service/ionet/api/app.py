@@ -45,7 +45,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         workers = asyncio.create_task(asyncio.to_thread(service.rest.start))
         claims = asyncio.create_task(service.store.watch_claims(service.on_claim))
         writer = asyncio.create_task(service.checkpoints.run())
-        load = asyncio.create_task(service.loop_load.run())
+        load = asyncio.create_task(service.watch_load())
         try:
             yield
         finally:
@@ -99,8 +99,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         """The schema, with the attachments the loaded models accept as an enum."""
         if app.openapi_schema is not None:
             return app.openapi_schema
-        schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
-                             description=app.description, routes=app.routes)  # fmt: skip
+        schema = get_openapi(
+            title=app.title,
+            version=app.version,
+            summary=app.summary,
+            description=app.description,
+            routes=app.routes,
+        )
         if not service.ready:
             return schema  # computed again once the models are loaded
         names = ["auto", *(m["attachment"] for m in service.models)]

@@ -136,8 +136,7 @@ def require(scope: Scopes) -> Callable[[HTTPConnection], Grant | None]:
 
     def dependency(conn: HTTPConnection) -> Grant | None:
         params = conn.path_params
-        device = params.get("device_id") or params.get("id") or conn.query_params.get(
-            "device_id")  # fmt: skip
+        device = params.get("device_id") or params.get("id") or conn.query_params.get("device_id")
         return authorize(conn, scope, device)
 
     return dependency

@@ -13,8 +13,13 @@ from ionet.api.errors import TABLE, ApiError, Code
 from ionet.api.prometheus import Metrics
 
 # Every endpoint that checks a token may answer these (when IONET_AUTH_SECRET is set).
-AUTH_CODES = (Code.NO_TOKEN, Code.BAD_TOKEN, Code.TOKEN_EXPIRED, Code.WRONG_DEVICE,
-              Code.WRONG_SCOPE)  # fmt: skip
+AUTH_CODES = (
+    Code.NO_TOKEN,
+    Code.BAD_TOKEN,
+    Code.TOKEN_EXPIRED,
+    Code.WRONG_DEVICE,
+    Code.WRONG_SCOPE,
+)
 
 
 class ErrorBody(BaseModel):

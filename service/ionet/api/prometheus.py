@@ -28,13 +28,43 @@ disable_created_metrics()
 
 # Fine between 1 and 100 ms, where batching deadlines and inference times live.
 TIME_BUCKETS = (
-    0.0005, 0.001, 0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1,
-    0.15, 0.25, 0.5, 1.0,
-)  # fmt: skip
+    0.0005,
+    0.001,
+    0.002,
+    0.003,
+    0.005,
+    0.0075,
+    0.01,
+    0.015,
+    0.02,
+    0.03,
+    0.05,
+    0.075,
+    0.1,
+    0.15,
+    0.25,
+    0.5,
+    1.0,
+)
 BATCH_BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128)
 # HTTP answers: a probe takes about a millisecond, an hour's trajectory tens of seconds.
-HTTP_BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
-                30.0, 60.0)  # fmt: skip
+HTTP_BUCKETS = (
+    0.001,
+    0.0025,
+    0.005,
+    0.01,
+    0.025,
+    0.05,
+    0.1,
+    0.25,
+    0.5,
+    1.0,
+    2.5,
+    5.0,
+    10.0,
+    30.0,
+    60.0,
+)
 
 
 class Metrics:
@@ -142,15 +172,22 @@ class Metrics:
         # a change in the figures.
         Info("ionet_build", "The ionet package version", registry=r).info({"version": __version__})
         self.model_info = Info(
-            "ionet_model", "Model files loaded (sha256 as the manifest states and load verified)",
-            ["model"], registry=r,
-        )  # fmt: skip
+            "ionet_model",
+            "Model files loaded (sha256 as the manifest states and load verified)",
+            ["model"],
+            registry=r,
+        )
 
     def declare(self, models: Iterable[str], reasons: Iterable[str], codes: Iterable[str]) -> None:
         """Create every known label child so dashboards see zeros, not absent series."""
         for model in models:
-            families = (self.queue_wait, self.inference, self.batch_size, self.windows,
-                        self.windows_abandoned)  # fmt: skip
+            families = (
+                self.queue_wait,
+                self.inference,
+                self.batch_size,
+                self.windows,
+                self.windows_abandoned,
+            )
             for family in families:
                 family.labels(model=model)
         for reason in reasons:

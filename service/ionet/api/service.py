@@ -57,7 +57,7 @@ class Service:
         self.draining = False  # SIGTERM: no new sessions
         self.capacity = settings.capacity  # streams admitted at once, at most
         self.metrics.capacity.set(self.capacity)
-        self.loop_load = LoopLoad(self._loaded)
+        self.loop_load = LoopLoad()
         self.admission = (
             Admission(self.loop_load, settings.admit_load, settings.sessions_per_core)
             if settings.admit_load > 0
@@ -66,11 +66,13 @@ class Service:
         self.rest = RestPool(settings)  # processes of their own; started beside `load`
         self.openings = Openings()  # streams between their handshake and first frame
 
-    def _loaded(self, occupancy: float) -> None:
-        """A reading of the event loop's load: published, and each stream's share measured."""
-        self.metrics.loop_occupancy.set(occupancy)
-        if self.admission is not None:
-            self.admission.observe(len(self.sessions))
+    async def watch_load(self) -> None:
+        """Read the event loop's load for good: each reading published, and each stream's
+        share measured; run on the loop it measures."""
+        async for occupancy in self.loop_load.readings():
+            self.metrics.loop_occupancy.set(occupancy)
+            if self.admission is not None:
+                self.admission.observe(len(self.sessions))
 
     def load(self) -> None:
         """Load and warm every model, start the batcher; blocking, so run it off the loop."""

@@ -315,8 +315,10 @@ class ModelRegistry:
     def files(self) -> list[tuple[str, str, str]]:
         """(name, precision, sha256) of each model file loaded, the classifier's included; each
         file's sha256 is the manifest's, which `load` checked it against."""
-        found = [(m.name, m.precision, m.entry["files"][m.precision]["sha256"])
-                 for m in self.models.values()]  # fmt: skip
+        found = [
+            (m.name, m.precision, m.entry["files"][m.precision]["sha256"])
+            for m in self.models.values()
+        ]
         if self.classifier is not None:
             entry = self.classifier.entry
             found.append((entry["name"], entry["precision"], entry["sha256"]))

@@ -29,6 +29,7 @@ from ionet.core.drift import DriftEliminator
 from ionet.core.filter import Fix, PoseFilter, fit_onto
 from ionet.core.gait import GaitSplice
 from ionet.core.geodetic import FixFrame, GeoFix
+from ionet.core.integrate import Trajectory
 from ionet.core.late_fixes import LATE_S, StrideInput, StrideLog, copy_filter
 from ionet.core.motion import MotionDetector
 from ionet.core.packed import pack, unpack
@@ -179,8 +180,13 @@ class Tracker:
     def _drop_totals(self) -> tuple[int, ...]:
         """The counts behind `Drops`, in its field order."""
         r = self.resampler
-        return (r.dropped_duplicate, r.dropped_out_of_order, r.dropped_nonfinite, r.gaps_sparse,
-                self.detector.switches)  # fmt: skip
+        return (
+            r.dropped_duplicate,
+            r.dropped_out_of_order,
+            r.dropped_nonfinite,
+            r.gaps_sparse,
+            self.detector.switches,
+        )
 
     def take_drops(self) -> Drops:
         """What was dropped (and the gaps and switches) since the previous call."""
@@ -355,8 +361,9 @@ class Tracker:
             due: list[Fix] = []
             while self._fixes and self._fixes[0].t <= job.t:
                 due.append(self._fixes.pop(0))
-            stride = StrideInput(job.t, job.settled, job.attachment, job.moving, length, turn,
-                                 tuple(due))  # fmt: skip
+            stride = StrideInput(
+                job.t, job.settled, job.attachment, job.moving, length, turn, tuple(due)
+            )
             poses.append(self._stride(stride))
         return poses
 
@@ -400,8 +407,9 @@ class Tracker:
             trail.append((f.x, f.y, f.psi))
             del trail[: -self._trail_len]
         self.log.after(s)
-        return Pose(s.t, f.x, f.y, f.psi, s.attachment, s.moving, f.cov(), f.sigma_heading(),
-                    f.frame)  # fmt: skip
+        return Pose(
+            s.t, f.x, f.y, f.psi, s.attachment, s.moving, f.cov(), f.sigma_heading(), f.frame
+        )
 
     def _apply_late(self, fix: Fix) -> bool:
         """A fix whose stride the filter has passed (within LATE_S): the filter re-run from
@@ -571,3 +579,12 @@ def _smoothed(
     assert forward.strides is not None
     counters = {**tracker.counters, "fixes_used": pf.used, "fixes_rejected": pf.rejected}
     return smooth(poses, forward.strides), counters
+
+
+def trajectory_of(poses: list[Pose]) -> Trajectory:
+    """The tracker's poses as a Trajectory (what the metrics score)."""
+    return Trajectory(
+        t=np.array([p.t for p in poses]),
+        xy=np.array([[p.x, p.y] for p in poses]).reshape(-1, 2),
+        psi=np.array([p.psi for p in poses]),
+    )

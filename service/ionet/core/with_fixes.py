@@ -27,13 +27,12 @@ import numpy as np
 
 from ionet.core.filter import Fix, PoseFilter, StrideNoise, fit_onto
 from ionet.core.integrate import Trajectory
-from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare
 from ionet.core.recording import GroundTruth, Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.smoother import Stride, smooth
-from ionet.core.tracker import Pose, track
+from ionet.core.tracker import Pose, track, trajectory_of
 
 COVERAGE_1, COVERAGE_2 = 1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0)  # 2-D Gaussian
 ALIGN_M = 5.0  # reset: the line between two fixes turns the track once both are this long
@@ -201,11 +200,13 @@ def coverage_of(
         c, s = math.cos(a.angle), math.sin(a.angle)
         xy = a.apply(xy)
         xx, cxy, yy = cov.T
-        cov = np.column_stack([
-            c * c * xx - 2 * c * s * cxy + s * s * yy,
-            c * s * (xx - yy) + (c * c - s * s) * cxy,
-            s * s * xx + 2 * c * s * cxy + c * c * yy,
-        ])  # fmt: skip
+        cov = np.column_stack(
+            [
+                c * c * xx - 2 * c * s * cxy + s * s * yy,
+                c * s * (xx - yy) + (c * c - s * s) * cxy,
+                s * s * xx + 2 * c * s * cxy + c * c * yy,
+            ]
+        )
     truth, ok = positions_at(gt, t)
     d2 = _within(xy[ok] - truth[ok], cov[ok])
     if not len(d2):

@@ -9,8 +9,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from ionet.core.baselines.ionet_method import shipped
 from ionet.core.baselines.pdr import pdr
-from ionet.core.ionet_method import shipped
 from ionet.core.recording import Recording
 from ionet.core.with_fixes import COVERAGE_1, COVERAGE_2, FixPlan, FixScores, score_recording
 from ionet.evaluation.report import format_table

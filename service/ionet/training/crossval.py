@@ -27,7 +27,6 @@ from ionet.core.baselines.pdr import fit_weinberg, pdr
 from ionet.core.baselines.still import still
 from ionet.core.folds import fold_table, load_folds
 from ionet.core.integrate import Trajectory
-from ionet.core.ionet_method import trajectory_of
 from ionet.core.labels import positions_at
 from ionet.core.metrics import compare, score
 from ionet.core.motion import MotionParams
@@ -37,7 +36,7 @@ from ionet.core.registry import DEFAULT_MODELS_DIR, MANIFEST, ModelRegistry
 from ionet.core.resample import resample_recording_segments
 from ionet.core.split import select
 from ionet.core.stops import Method, device_stills, rest_effect, still_drift
-from ionet.core.tracker import track
+from ionet.core.tracker import track, trajectory_of
 from ionet.core.with_fixes import FixPlan, FixRun, score_recording
 from ionet.training.config import TrainConfig
 from ionet.training.crossval_report import ADDONS
@@ -214,13 +213,15 @@ def score_fixes_fold(
     for i, rec in enumerate(grid(select(recs, "test", table))):
         mode = rec.attachment if rec.attachment in registry.attachments else "auto"
         got = score_recording(registry, rec, mode, pdr(rec, k=k), plan)
-        rows.append({
-            "sequence": rec.name,
-            "source": rec.source,
-            "attachment": rec.attachment,
-            "fold": fold,
-            **asdict(got.scores),
-        })  # fmt: skip
+        rows.append(
+            {
+                "sequence": rec.name,
+                "source": rec.source,
+                "attachment": rec.attachment,
+                "fold": fold,
+                **asdict(got.scores),
+            }
+        )
         arrays |= {f"{i}.{key}": a for key, a in _held_out(rec, got).items()}
     arrays["names"] = np.array([r["sequence"] for r in rows])
     np.savez_compressed(out / f"fold{fold}" / HELD_OUT, allow_pickle=False, **arrays)

@@ -14,8 +14,8 @@ from typing import Any
 from ionet.cli_errors import CommandError
 from ionet.core.folds import BY_USER, load_folds
 from ionet.core.readers import DEFAULT_DATA
-from ionet.training.command import add_shape_options
 from ionet.training.config import NETWORKS, TrainConfig
+from ionet.training.train_command import add_shape_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -3,8 +3,8 @@
 Runs through `ionet.evaluation` (same metrics, alignment and figures as `ionet evaluate`), with
 the shipped models registered as extra methods:
 
-* ``ionet`` (registered by `core.ionet_method`): the service pipeline with the attachment
-  classifier choosing the model, as a phone without a hint gets it;
+* ``ionet`` (registered by `core.baselines.ionet_method`): the service pipeline with the
+  attachment classifier choosing the model, as a phone without a hint gets it;
 * ``ionet-true``: each recording's labelled attachment's default model (the joint fallback for
   RIDI body);
 * ``ionet-paper``: the paper's formulation for the attachment, where one is shipped;
@@ -29,12 +29,11 @@ import numpy as np
 
 from ionet.core.baselines import Method, method_names, register
 from ionet.core.integrate import Trajectory, integrate
-from ionet.core.ionet_method import trajectory_of
 from ionet.core.readers import DEFAULT_DATA, find_recordings
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.split import select
-from ionet.core.tracker import track
+from ionet.core.tracker import track, trajectory_of
 from ionet.core.windows import stride_ends, windows_at
 from ionet.evaluation.plots import write_plots
 from ionet.evaluation.report import aggregate

@@ -73,8 +73,12 @@ async def poses(request: Request, device_id: str) -> Response:
     # Taken again after the wait: the log may have grown, or been trimmed, meanwhile.
     span = log.span(since, limit)
     more = span.stop < len(log)
-    head = {"device_id": device_id, "session": log.session, "evicted": log.evicted,
-            "next": log.columns[0][span.stop - 1] if more else None}  # fmt: skip
+    head = {
+        "device_id": device_id,
+        "session": log.session,
+        "evicted": log.evicted,
+        "next": log.columns[0][span.stop - 1] if more else None,
+    }
     body = json.dumps(head)[:-1] + f', "poses": {log.json_of(span)}}}'
     return Response(body, media_type="application/json")
 

@@ -1,8 +1,9 @@
 """One HTTP-fed device: its stream Session, fed from pushes through a reorder buffer.
 
 The HTTP handler converts a push and queues its rows (so the app gets its answer at once);
-the feed's task releases them in time order into the same `Session` a WebSocket stream
-uses, so the poses are the ones a stream or REST gives for the same samples. Nobody reads
+the feed's task releases them in time order through the stream face (`api.stream_face`) into
+the same `Session` a WebSocket stream uses, so the poses are the ones a stream or REST gives
+for the same samples. Nobody reads
 the session's send queue over a socket: a drain task empties it, and the feed keeps the
 errors the session reports. A feed with no push for `FLUSH_IDLE_S` releases what it holds;
 one with none for `CLOSE_IDLE_S` ends its session (its poses stay readable).
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ionet.api import stream_face
 from ionet.api.errors import ApiError, Code
 from ionet.api.ingest.convention import Convention
 from ionet.api.ingest.reorder import Reorder
@@ -53,7 +55,6 @@ class Feed:
         self.errors: deque[dict[str, Any]] = deque(maxlen=ERRORS_KEPT)
         session.error_listeners.append(self.errors.append)
         self.session = session
-        self.session.start(None, service.ready_info)
         self._reorder = Reorder(REORDER_S)
         self._queue: asyncio.Queue[np.ndarray | None] = asyncio.Queue()
         self._queued = 0  # samples in _queue
@@ -98,7 +99,7 @@ class Feed:
             if len(self._seen) > SEEN_IDS:
                 self._seen_set.discard(self._seen.popleft())
         for fix in fixes:
-            self.session.add_fix(fix)
+            stream_face.fix(self.session, self.service, fix)
         if len(rows):
             self._queued += len(rows)
             self._queue.put_nowait(rows)
@@ -111,7 +112,8 @@ class Feed:
 
     async def _push(self, rows: np.ndarray) -> None:
         if len(rows):
-            await self.session.push(Imu(self._seq, rows[:, 0], rows[:, 1:]))
+            imu = Imu(self._seq, rows[:, 0], rows[:, 1:])
+            await stream_face.push(self.session, self.service, imu)
             self._seq = (self._seq + 1) % SEQ_MOD
 
     async def _run(self) -> None:
@@ -126,7 +128,7 @@ class Feed:
                 rows = None
             if rows is None:  # closing, or idle for CLOSE_IDLE_S
                 await self._push(self._reorder.flush())
-                await self.session.finish()
+                await stream_face.end(self.session, self.service)
                 return
             self._queued -= len(rows)
             await self._push(self._reorder.add(rows))
@@ -140,7 +142,7 @@ class Feed:
                     return
         finally:
             self._run_task.cancel()
-            await self.service.close_session(self.session)
+            await stream_face.close(self.service, self.session)
             self._on_end(self)
 
 
@@ -160,12 +162,10 @@ class Feeds:
         if feed is not None and feed.alive:  # a new recording: the old one is complete
             await feed.close()
         service = self.service
-        refusal = service.refusal(device_id, client)
-        if refusal is not None:
-            raise refusal
         # A push is often a backlog (a phone after a dead spot): worked at IONET_INGEST_RATE
         # times real time, not a live stream's share.
-        session = await service.open_session(device_id, client, service.settings.ingest_rate)
+        rate = service.settings.ingest_rate
+        session = await stream_face.open_stream(service, device_id, client, rate)
         feed = Feed(service, session, key, self._ended)
         self.feeds[device_id] = feed
         return feed

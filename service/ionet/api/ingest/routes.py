@@ -24,9 +24,15 @@ router = APIRouter()
 INLINE_BYTES = 256 << 10
 # What a push may answer, for the OpenAPI schema (starting its session: not ready, overloaded).
 ERRORS = error_responses(
-    *AUTH_CODES, Code.BAD_JSON, Code.BAD_SAMPLES, Code.BAD_PARAMETER, Code.BAD_DEVICE_ID,
-    Code.TOO_LARGE, Code.NOT_READY, Code.OVERLOADED,
-)  # fmt: skip
+    *AUTH_CODES,
+    Code.BAD_JSON,
+    Code.BAD_SAMPLES,
+    Code.BAD_PARAMETER,
+    Code.BAD_DEVICE_ID,
+    Code.TOO_LARGE,
+    Code.NOT_READY,
+    Code.OVERLOADED,
+)
 
 
 @router.post(

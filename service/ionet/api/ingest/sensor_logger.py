@@ -171,8 +171,16 @@ def read(body: bytes) -> Pushed:
         series, unusable = {}, (err.message, err.rows)
     ignored = sum(e.name not in (*USED, LOCATION) for e in push.payload)
     fixes = located((e.time, e.values) for e in push.payload if e.name == LOCATION)
-    return Pushed(push.message_id, push.session_id, push.device_id, push.is_test, ignored,
-                  series, unusable, fixes)  # fmt: skip
+    return Pushed(
+        push.message_id,
+        push.session_id,
+        push.device_id,
+        push.is_test,
+        ignored,
+        series,
+        unusable,
+        fixes,
+    )
 
 
 def read_apart(body: bytes) -> Pushed | Refusal:

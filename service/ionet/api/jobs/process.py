@@ -81,9 +81,9 @@ def compute(
         grid = grid_samples(job.t, job.x)
         if grid > limit:
             raise ApiError(
-                Code.TOO_LARGE, f"{grid} grid samples (100 Hz) from {len(job.t)} rows; "
-                f"the limit is {limit}",
-            )  # fmt: skip
+                Code.TOO_LARGE,
+                f"{grid} grid samples (100 Hz) from {len(job.t)} rows; the limit is {limit}",
+            )
         result = run(_registry, job)
     except ApiError as err:
         return Refusal(err.code, err.message)

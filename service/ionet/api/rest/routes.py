@@ -19,10 +19,18 @@ router = APIRouter()
 
 # What /v1/models and /v1/trajectory may answer, for the OpenAPI schema (statuses: errors.py).
 ERRORS = error_responses(
-    Code.BAD_JSON, Code.BAD_SAMPLES, *AUTH_CODES, Code.BAD_ORIGIN, Code.BAD_ATTACHMENT,
-    Code.BAD_INITIAL, Code.BAD_FIX, Code.TOO_LARGE, Code.UNSUPPORTED_MEDIA_TYPE, Code.NOT_READY,
+    Code.BAD_JSON,
+    Code.BAD_SAMPLES,
+    *AUTH_CODES,
+    Code.BAD_ORIGIN,
+    Code.BAD_ATTACHMENT,
+    Code.BAD_INITIAL,
+    Code.BAD_FIX,
+    Code.TOO_LARGE,
+    Code.UNSUPPORTED_MEDIA_TYPE,
+    Code.NOT_READY,
     Code.OVERLOADED,
-)  # fmt: skip
+)
 # Every /v1 HTTP endpoint: a token with the `rest` scope (when IONET_AUTH_SECRET is set).
 REST_AUTH = [Depends(require(Scope.REST))]
 BODY = {

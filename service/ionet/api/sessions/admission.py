@@ -19,7 +19,7 @@ import asyncio
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 SAMPLE_S = 0.25  # between readings of the loop thread's times
@@ -41,13 +41,12 @@ def thread_busy_s() -> float:
 
 
 class LoopLoad:
-    """The loop thread's occupancy (0-1), smoothed over about `SMOOTH_S` and given to
-    `publish` at each reading; `run` samples it and must run on the loop it measures."""
+    """The loop thread's occupancy (0-1), smoothed over about `SMOOTH_S`; `readings` samples
+    it, yields it after each reading, and must run on the loop it measures."""
 
-    def __init__(self, publish: Callable[[float], None] | None = None) -> None:
+    def __init__(self) -> None:
         self.occupancy = 0.0
         self.samples = 0
-        self._publish = publish
 
     def add(self, busy_s: float, wall_s: float) -> None:
         """One reading: `busy_s` of the loop thread over `wall_s`."""
@@ -55,16 +54,15 @@ class LoopLoad:
         a = 1.0 - math.exp(-wall_s / SMOOTH_S)
         self.occupancy += a * (share - self.occupancy)
         self.samples += 1
-        if self._publish is not None:
-            self._publish(self.occupancy)
 
-    async def run(self) -> None:
+    async def readings(self) -> AsyncIterator[float]:
         busy, wall = thread_busy_s(), time.monotonic()
         while True:
             await asyncio.sleep(SAMPLE_S)
             b, w = thread_busy_s(), time.monotonic()
             self.add(b - busy, w - wall)
             busy, wall = b, w
+            yield self.occupancy
 
 
 class Admission:

@@ -94,10 +94,19 @@ class PoseLog:
         end = len(self) if until is None else bisect_right(ts, until)
         frames = ("local", "world")
         poses = [
-            Pose(ts[i], xs[i], ys[i], psis[i], self.attachments[self.kinds[i]],
-                 self.moving[i] == 1, (cxx[i], cxy[i], cyy[i]), sh[i], frames[self.world[i]])
+            Pose(
+                ts[i],
+                xs[i],
+                ys[i],
+                psis[i],
+                self.attachments[self.kinds[i]],
+                self.moving[i] == 1,
+                (cxx[i], cxy[i], cyy[i]),
+                sh[i],
+                frames[self.world[i]],
+            )
             for i in span
-        ]  # fmt: skip
+        ]
         return poses, span.stop < end
 
     def json_of(self, span: range) -> str:

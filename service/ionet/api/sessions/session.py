@@ -83,7 +83,7 @@ class Session:
         self.device_id = device_id
         self.client = client  # the peer's address, for the per-client session cap
         self.checkpoints = checkpoints
-        self.checkpoint_every = checkpoint_every = config.checkpoint_every
+        self.checkpoint_every = config.checkpoint_every
         self.last_active = time.monotonic()  # when samples last arrived (idle timeout)
         self.retired = False  # replaced: its state is no longer the device's
         self.draining = False  # the server is stopping: frames are left for the resume
@@ -91,7 +91,7 @@ class Session:
         self.gone = asyncio.Event()  # the client disconnected: stop work for it at once
         # Strides completed since the last checkpoint, started at a phase of the device's own
         # so that streams opened together do not all checkpoint in the same event-loop turn.
-        self._since_checkpoint = zlib.crc32(device_id.encode()) % checkpoint_every
+        self._since_checkpoint = zlib.crc32(device_id.encode()) % self.checkpoint_every
         self.saved_t: float | None = None  # resume_t of the last checkpoint saved
         self._final = False  # drained: the checkpoint the client was told of is the last
         self._abandoned = False  # windows dropped at a departure: no checkpoint after them
@@ -127,8 +127,11 @@ class Session:
 
     def start(self, hello: Hello | None, info: dict[str, object]) -> None:
         """Create the tracker (from the hello, else defaults) and queue the `ready` message."""
-        attachment, initial = ("auto", (0.0, 0.0, 0.0)) if hello is None else (
-            hello.attachment, hello.initial.as_tuple())  # fmt: skip
+        attachment, initial = (
+            ("auto", (0.0, 0.0, 0.0))
+            if hello is None
+            else (hello.attachment, hello.initial.as_tuple())
+        )
         try:
             self.tracker = Tracker(self.registry, attachment, initial)
         except ValueError as err:
@@ -390,8 +393,9 @@ class Session:
         err = draining()
         final = messages.error(err, resume_t=self.saved_t)
         self.metrics.errors.labels(code=err.code).inc()
-        self.outbox.close(Close(err.close_code, "reconnect and resume", drain=True,
-                                final=json.dumps(final)))  # fmt: skip
+        self.outbox.close(
+            Close(err.close_code, "reconnect and resume", drain=True, final=json.dumps(final))
+        )
 
     def _forget_pending(self) -> None:
         while not self._pending.empty():

@@ -18,13 +18,7 @@ from ionet.api.prometheus import Metrics
 from ionet.api.service import Service
 from ionet.api.sessions.outbox import Close, Outbox
 from ionet.api.sessions.session import Session
-from ionet.api.wire.protocol import (
-    FrameError,
-    device_id_error,
-    parse_binary,
-    parse_text,
-)
-from ionet.api.wire.protocol import Message as ClientMessage
+from ionet.api.wire.protocol import device_id_error
 
 router = APIRouter()
 # How long a closing connection may take to flush what is queued before it is cut.
@@ -47,28 +41,6 @@ async def _send(ws: WebSocket, outbox: Outbox, metrics: Metrics) -> None:
             text, stamp = item
             await ws.send_text(text)
             metrics.pose_latency.observe(time.monotonic() - stamp)
-
-
-async def _handle(session: Session, service: Service, message: Message) -> None:
-    """One WebSocket frame: refused by size, parsed, then through the stream face."""
-    if session.outbox.closing or session.draining:
-        return  # past the checkpoint the client resumes from: it resends these samples
-    data, text = message.get("bytes"), message.get("text")
-    s = service.settings
-    if data is not None and len(data) > s.max_frame_bytes:
-        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{len(data)} bytes over {s.max_frame_bytes}"))
-        return
-    size = len((text or "").encode()) if data is None else 0
-    if size > (limit := min(s.max_json_frame_bytes, s.max_frame_bytes)):
-        what = f"a JSON message of {size} bytes over {limit}; send samples in binary frames"
-        session.fail(ApiError(Code.FRAME_TOO_BIG, f"{what} (up to {s.max_frame_bytes} bytes)"))
-        return
-    msg: ClientMessage | FrameError
-    try:
-        msg = parse_binary(data) if data is not None else parse_text(text or "")
-    except FrameError as err:
-        msg = err
-    await stream_face.handle(session, service, msg)
 
 
 async def _receive(
@@ -98,7 +70,8 @@ async def _receive(
             if message is None or session.gone.is_set():
                 return False
             try:
-                await _handle(session, service, message)
+                data, text = message.get("bytes"), message.get("text")
+                await stream_face.handle_frame(session, service, data, text)
             except ApiError as err:  # only `overloaded`: the client does not read its errors
                 session.fail(err)
             opened()
@@ -149,4 +122,4 @@ async def _stream(ws: WebSocket, service: Service, opened: Callable[[], None]) -
         sender.cancel()
         if watchdog is not None:
             watchdog.cancel()
-        await service.close_session(session)
+        await stream_face.close(service, session)

@@ -91,8 +91,9 @@ class FixIn(BaseModel):
 
     def as_fix(self) -> Fix | GeoFix:
         if self.lat is not None and self.lon is not None:
-            return GeoFix(self.t, self.lat, self.lon, self.sigma_m, self.heading,
-                          self.sigma_heading)  # fmt: skip
+            return GeoFix(
+                self.t, self.lat, self.lon, self.sigma_m, self.heading, self.sigma_heading
+            )
         assert self.x is not None and self.y is not None  # one pair: _one_pair
         return Fix(self.t, self.x, self.y, self.sigma_m, self.heading, self.sigma_heading)
 
@@ -147,9 +148,13 @@ class Imu:
 
 Message = Hello | SetAttachment | End | NewSegment | FixMessage | Imu
 _MODELS: dict[str, type[BaseModel]] = {
-    "hello": Hello, "attachment": SetAttachment, "end": End, "new_segment": NewSegment,
-    "fix": FixMessage, "imu": _ImuJson,
-}  # fmt: skip
+    "hello": Hello,
+    "attachment": SetAttachment,
+    "end": End,
+    "new_segment": NewSegment,
+    "fix": FixMessage,
+    "imu": _ImuJson,
+}
 
 
 def out_of_range(t: np.ndarray, x: np.ndarray) -> np.ndarray | None:
@@ -250,7 +255,8 @@ def parse_binary(data: bytes) -> Imu:
         raise FrameError(
             Code.BAD_FRAME,
             f"binary frame of {len(data)} bytes; a header saying {count} records needs {expected}",
-            seq, held,
-        )  # fmt: skip
+            seq,
+            held,
+        )
     rec = np.frombuffer(data, RECORD, count=count, offset=HEADER.itemsize)
     return Imu(seq, rec["t"].astype(np.float64), rec["imu"].astype(np.float64))

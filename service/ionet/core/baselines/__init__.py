@@ -10,7 +10,7 @@ register("still", still)
 register("pdr", pdr)
 register("sins", sins)
 # Imported on first use: baselines-only evaluations need no model files.
-register("ionet", "ionet.core.ionet_method:ionet")
+register("ionet", "ionet.core.baselines.ionet_method:ionet")
 
 __all__ = [
     "METHODS",

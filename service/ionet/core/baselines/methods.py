@@ -4,7 +4,7 @@ A method is registered in one line, either as the function itself or, to keep he
 (onnxruntime, model files) out of evaluations that do not use it, as "module:function",
 imported on first use:
 
-    register("ionet", "ionet.core.ionet_method:ionet")
+    register("ionet", "ionet.core.baselines.ionet_method:ionet")
 """
 
 from __future__ import annotations

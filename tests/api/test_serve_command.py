@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from ionet.api.command import exposure_warning, is_loopback
+from ionet.api.serve_command import exposure_warning, is_loopback
 from ionet.api.settings import Settings
 
 SECRET = "s" * 32
@@ -12,9 +12,17 @@ SECRET = "s" * 32
 
 @pytest.mark.parametrize(
     ("host", "loopback"),
-    [("127.0.0.1", True), ("127.0.0.2", True), ("::1", True), ("localhost", True),
-     ("0.0.0.0", False), ("::", False), ("192.168.1.20", False), ("ionet.example", False)],
-)  # fmt: skip
+    [
+        ("127.0.0.1", True),
+        ("127.0.0.2", True),
+        ("::1", True),
+        ("localhost", True),
+        ("0.0.0.0", False),
+        ("::", False),
+        ("192.168.1.20", False),
+        ("ionet.example", False),
+    ],
+)
 def test_loopback_hosts(host: str, loopback: bool) -> None:
     assert is_loopback(host) is loopback
 

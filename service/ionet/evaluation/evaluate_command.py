@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ionet.cli_errors import CommandError, read_recordings
 from ionet.core.baselines import method_names
-from ionet.core.ionet_method import ATTACHMENT_MODES
+from ionet.core.baselines.ionet_method import ATTACHMENT_MODES
 from ionet.core.readers import DEFAULT_DATA
 from ionet.core.recording import ATTACHMENTS, Recording
 from ionet.core.registry import PRECISIONS, ModelError
@@ -112,8 +112,10 @@ def load(data: Path, split: str | None, synthetic: bool) -> tuple[list[Recording
             f"({len(recs)} x {SYNTHETIC_S:.0f} s, one per attachment), not real data",
         )
     if not data.exists():
-        raise CommandError(f"--data {data} does not exist; pass a dataset folder or file, "
-                           "or --synthetic for synthetic walks")  # fmt: skip
+        raise CommandError(
+            f"--data {data} does not exist; pass a dataset folder or file, "
+            "or --synthetic for synthetic walks"
+        )
     found = read_recordings(data)
     chosen = split or ("all" if len(found) == 1 else "test")
     origin = f"data: {data} (split {chosen}, {len(found)} recordings found)"

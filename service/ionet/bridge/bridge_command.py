@@ -56,8 +56,10 @@ def _rate_warning(rows_seen: int, span_s: float) -> str | None:
     rate = (rows_seen - 1) / span_s if span_s > 0 else 0.0
     if rate >= LOW_RATE_HZ:
         return None
-    return (f"SensorServer sends {rate:.0f} Hz; set its Sampling Rate to 10000 µs (100 Hz) "
-            "in the app's settings")  # fmt: skip
+    return (
+        f"SensorServer sends {rate:.0f} Hz; set its Sampling Rate to 10000 µs (100 Hz) "
+        "in the app's settings"
+    )
 
 
 def _unreachable(phone: str, err: Exception) -> CommandError:
@@ -171,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
     # Either end going away while streaming: the phone (its network) or the service.
     except (OSError, InvalidHandshake, IonetError) as err:
         raise CommandError(str(err)) from None
-    print(f"ionet bridge: {summary.get('poses', 0)} poses, "
-          f"{summary.get('dropped_poses', 0)} dropped", file=sys.stderr)  # fmt: skip
+    print(
+        f"ionet bridge: {summary.get('poses', 0)} poses, {summary.get('dropped_poses', 0)} dropped",
+        file=sys.stderr,
+    )
     return 0

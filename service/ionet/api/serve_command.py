@@ -72,9 +72,11 @@ def exposure_warning(settings: Settings) -> str | None:
     """What to tell someone serving beyond this machine without authentication."""
     if settings.auth_secret is not None or is_loopback(settings.host):
         return None
-    return (f"serving {settings.host} without IONET_AUTH_SECRET: anyone who can "
-            "reach it may stream and read every device's poses (docs/operations.md, "
-            "authentication)")  # fmt: skip
+    return (
+        f"serving {settings.host} without IONET_AUTH_SECRET: anyone who can "
+        "reach it may stream and read every device's poses (docs/operations.md, "
+        "authentication)"
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -107,8 +109,10 @@ def run(args: argparse.Namespace) -> int:
     given = {k: getattr(args, k) for k in ("host", "port", "models")}
     given = {k: v for k, v in given.items() if v is not None}
     if args.models is not None and not (args.models / MANIFEST).is_file():
-        raise CommandError(f"--models {args.models}: no {MANIFEST} there; pass a folder "
-                           "written by `ionet export`, or leave --models out")  # fmt: skip
+        raise CommandError(
+            f"--models {args.models}: no {MANIFEST} there; pass a folder "
+            "written by `ionet export`, or leave --models out"
+        )
     try:
         settings = Settings(**given)
     except ValidationError as err:  # an IONET_* variable out of range or of the wrong type

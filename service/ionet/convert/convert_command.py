@@ -34,13 +34,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("source", type=Path, help="recording file or folder (or a .zip export)")
     p.add_argument(
-        "-o", "--out", default="-",
+        "-o",
+        "--out",
+        default="-",
         help="output CSV (default: stdout), or .json: a POST /v1/trajectory body with fixes",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--frame", choices=sorted(FRAMES),
+        "--frame",
+        choices=sorted(FRAMES),
         help="Sensor Logger only: the acceleration sign, if not told from gravity",
-    )  # fmt: skip
+    )
     p.set_defaults(run=run)
 
 

@@ -1,15 +1,14 @@
-"""IONet as an evaluation method: the shipped ONNX models through the service's own tracker."""
+"""IONet as an evaluation method: the shipped ONNX models through the service's own tracker
+(registered as `ionet` beside the baselines)."""
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-import numpy as np
-
 from ionet.core.integrate import Trajectory
 from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
-from ionet.core.tracker import Pose, track
+from ionet.core.tracker import track, trajectory_of
 
 ATTACHMENT_MODES = ("auto", "true")
 
@@ -32,12 +31,3 @@ def ionet(rec: Recording, attachment: str = "auto", precision: str | None = None
     hint = rec.attachment if attachment == "true" else None
     mode = hint if hint in registry.attachments else "auto"
     return trajectory_of(track(registry, rec.t, rec.imu, attachment=mode).poses)
-
-
-def trajectory_of(poses: list[Pose]) -> Trajectory:
-    """The tracker's poses as a Trajectory (what the metrics score)."""
-    return Trajectory(
-        t=np.array([p.t for p in poses]),
-        xy=np.array([[p.x, p.y] for p in poses]).reshape(-1, 2),
-        psi=np.array([p.psi for p in poses]),
-    )

@@ -16,11 +16,28 @@ from ionet.training.data import JOINT, LABEL_KINDS, SOURCES
 D = TrainConfig()  # the options' defaults are the config's: one source
 # The options that are TrainConfig fields of the same name.
 CONFIG_OPTIONS = (
-    "attachment", "frame", "heading", "labels", "augment", "offset", "network", "hidden",
-    "embed", "chunk", "epochs",
-    "patience", "max_minutes", "batch", "train_stride", "lr", "kappa", "dropout",
-    "weight_decay", "seed", "threads",
-)  # fmt: skip
+    "attachment",
+    "frame",
+    "heading",
+    "labels",
+    "augment",
+    "offset",
+    "network",
+    "hidden",
+    "embed",
+    "chunk",
+    "epochs",
+    "patience",
+    "max_minutes",
+    "batch",
+    "train_stride",
+    "lr",
+    "kappa",
+    "dropout",
+    "weight_decay",
+    "seed",
+    "threads",
+)
 
 
 def add_shape_options(p: argparse.ArgumentParser) -> None:
