@@ -113,11 +113,16 @@ def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> Non
     def row(source: str, ate: float, n: int, one: float) -> dict:
         return {
             "source": source,
-            "filter": ate, "smoothed": ate / 2, "pdr_filter": 2 * ate, "reset": 4 * ate,
-            "fixes_used": 3, "fixes_rejected": 1,
+            "filter": ate,
+            "smoothed": ate / 2,
+            "pdr_filter": 2 * ate,
+            "reset": 4 * ate,
+            "fixes_used": 3,
+            "fixes_rejected": 1,
             "with_fixes": {"n": n, "one": one, "two": 0.9},
             "without": {"n": 0, "one": float("nan"), "two": float("nan")},
-        }  # fmt: skip
+            "smoothed_coverage": {"n": n, "one": one / 2, "two": 0.8},
+        }
 
     s = fixes_summary(
         [row("advio", 1.0, 100, 0.2), row("advio", 3.0, 300, 0.6), row("ridi", 1, 0, 0)]
@@ -127,9 +132,14 @@ def test_fixes_summary_pools_coverage_by_pose_and_takes_ratios_of_means() -> Non
     assert a["smoothed_vs_reset"] == 0.125 and a["filter_vs_pdr_filter"] == 0.5
     assert a["with_fixes"] == {"n": 400, "one": pytest.approx(0.5), "two": pytest.approx(0.9)}
     assert a["without"]["one"] is None and s["all"]["n"] == 3 and s["all"]["fixes_rejected"] == 3
+    assert a["smoothed_coverage"] == {
+        "n": 400,
+        "one": pytest.approx(0.25),
+        "two": pytest.approx(0.8),
+    }
     table = fixes_markdown(s, 60, 3)
     assert "| advio | 2 | 2.00 | 1.00 | 4.00 | 8.00 | **0.25** | **0.12** | 0.50 | 8 (2) |" in table
-    assert "| 50% / 90% | - |" in table and "| ridi | 1 |" in table
+    assert "| 50% / 90% | - | 25% / 80% |" in table and "| ridi | 1 |" in table
 
 
 def test_length_by_walker_judges_the_distance_walked_per_person() -> None:
@@ -182,6 +192,7 @@ def test_one_real_fold_trains_exports_and_scores(data_root: Path, tmp_path: Path
     long = [r for r in fixed if r["fixes_used"] + r["fixes_rejected"] >= 2]
     assert long and all(np.isfinite(r["filter"]) and np.isfinite(r["reset"]) for r in long)
     assert sum(r["with_fixes"]["n"] > 0 for r in long) >= len(long) - 1  # one short block
+    assert sum(r["smoothed_coverage"]["n"] > 0 for r in long) >= len(long) - 1
     assert all(r["without"]["n"] > 0 for r in fixed)
     # The tracks the stride noise is calibrated on, one per held-out segment.
     groups = {r["sequence"]: "handheld" for r in fixed}

@@ -42,7 +42,9 @@ X, Y, PSI, B, S = range(N)
 class StrideNoise:
     """Per-stride noise of an attachment's model: length (relative and absolute, m), heading
     (rad per stride, a random walk), the heading-rate bias (initial rad/s, random walk rad/s
-    per stride) and the length scale's initial sigma (relative: 0.1 is a walker 10 % off)."""
+    per stride) and the length scale's initial sigma (relative: 0.1 is a walker 10 % off);
+    and the factor on the smoothed covariance (core.smoother: the smoother's is calibrated
+    apart, its errors being correlated over the strides the noise takes as independent)."""
 
     length_rel: float = 0.1
     length_abs: float = 0.005
@@ -50,6 +52,7 @@ class StrideNoise:
     bias0: float = 0.002
     bias_walk: float = 1e-5
     scale0: float = 0.0
+    smoothed_scale: float = 1.0
 
 
 def stride_noise_of(manifest: dict[str, Any]) -> defaultdict[str, StrideNoise]:

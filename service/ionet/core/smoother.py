@@ -12,6 +12,7 @@ strides) starts a new chain: nothing is carried across it. A batch-only pass, in
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -50,14 +51,18 @@ def _jacobian(s: Stride) -> np.ndarray:
     return F
 
 
-def smooth(poses: list[Pose], strides: list[Stride]) -> list[Pose]:
+def smooth(
+    poses: list[Pose], strides: list[Stride], scales: Mapping[str, float] | None = None
+) -> list[Pose]:
     """`poses` (one per stride, from the forward pass) with the smoothed means and
-    covariances."""
+    covariances, each covariance times its pose's attachment's calibrated factor in
+    `scales` (1 for one it does not name: `StrideNoise.smoothed_scale`)."""
     if not strides:
         return poses
+    scales = scales or {}
     m = np.array(strides[-1].post)
     P = np.array(strides[-1].post_P).reshape(N, N)
-    out = [_pose(poses[-1], m, P)]
+    out = [_pose(poses[-1], m, P, scales.get(poses[-1].attachment, 1.0))]
     for k in range(len(strides) - 2, -1, -1):
         here, after = strides[k], strides[k + 1]
         m_k, P_k = np.array(here.post), np.array(here.post_P).reshape(N, N)
@@ -69,12 +74,11 @@ def smooth(poses: list[Pose], strides: list[Stride]) -> list[Pose]:
             C = np.linalg.solve(Pp, F @ P_k).T  # P_k F' Pp^-1, Pp and P_k symmetric
             m = m_k + C @ (m - np.array(after.prior))
             P = P_k + C @ (P - Pp) @ C.T
-        out.append(_pose(poses[k], m, P))
+        out.append(_pose(poses[k], m, P, scales.get(poses[k].attachment, 1.0)))
     return out[::-1]
 
 
-def _pose(p: Pose, m: np.ndarray, P: np.ndarray) -> Pose:
-    cov = (float(P[X, X]), float(P[X, Y]), float(P[Y, Y]))
-    sigma = math.sqrt(max(float(P[PSI, PSI]), 0.0))
-    return replace(p, x=float(m[X]), y=float(m[Y]), psi=float(m[PSI]), cov=cov,
-                   sigma_heading=sigma)  # fmt: skip
+def _pose(p: Pose, m: np.ndarray, P: np.ndarray, scale: float) -> Pose:
+    cov = (scale * float(P[X, X]), scale * float(P[X, Y]), scale * float(P[Y, Y]))
+    sigma = math.sqrt(max(scale * float(P[PSI, PSI]), 0.0))
+    return replace(p, x=float(m[X]), y=float(m[Y]), psi=float(m[PSI]), cov=cov, sigma_heading=sigma)

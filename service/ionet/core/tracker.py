@@ -578,7 +578,8 @@ def _smoothed(
     poses = forward.complete(jobs, out)
     assert forward.strides is not None
     counters = {**tracker.counters, "fixes_used": pf.used, "fixes_rejected": pf.rejected}
-    return smooth(poses, forward.strides), counters
+    scales = {a: noise.smoothed_scale for a, noise in registry.stride_noise.items()}
+    return smooth(poses, forward.strides, scales), counters
 
 
 def trajectory_of(poses: list[Pose]) -> Trajectory:

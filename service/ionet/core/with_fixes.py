@@ -105,10 +105,11 @@ def filter_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Fil
     return _forward(track, fixes, noise, PoseFilter(), None)
 
 
-def smooth_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Trajectory | None:
+def smooth_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Filtered | None:
     """REST's `smooth` on a track's own strides, as core.tracker's batch runs it: placed in
-    the world frame by the fit onto every fix, filtered forward with them, smoothed back.
-    None where the fixes give no heading (one fix, or all in one spot)."""
+    the world frame by the fit onto every fix, filtered forward with them, smoothed back
+    (the forward filter at its end, the smoothed covariances). None where the fixes give no
+    heading (one fix, or all in one spot)."""
     fit = fit_onto(track.t.tolist(), track.xy.tolist(), fixes) if len(track.t) else None
     if fit is None:
         return None
@@ -120,9 +121,11 @@ def smooth_track(track: Trajectory, fixes: list[Fix], noise: StrideNoise) -> Tra
         Pose(float(t), float(p[0]), float(p[1]), 0.0, "")
         for t, p in zip(track.t, fwd.track.xy, strict=True)
     ]
-    back = smooth(poses, strides)
+    back = smooth(poses, strides, {"": noise.smoothed_scale})
     xy = np.array([(p.x, p.y) for p in back]).reshape(-1, 2)
-    return Trajectory(t=track.t, xy=xy, psi=track.psi)
+    cov = np.array([p.cov for p in back]).reshape(-1, 3)
+    known = np.array([p.sigma_heading < 1.0 for p in back], dtype=bool)
+    return Filtered(Trajectory(t=track.t, xy=xy, psi=track.psi), pf, cov, known)
 
 
 def _forward(
@@ -218,7 +221,7 @@ def coverage_of(
 class FixScores:
     """One recording with fixes: absolute ATE [m] from the first fix of the filter (IONet),
     PDR through the same filter and reset-at-fixes (IONet's plain track); the filter's fix
-    counts; its coverage with fixes and without."""
+    counts; its coverage with fixes and without, and the smoothed poses' coverage."""
 
     filter: float
     smoothed: float
@@ -228,6 +231,7 @@ class FixScores:
     fixes_rejected: int
     with_fixes: Coverage
     without: Coverage
+    smoothed_coverage: Coverage
 
 
 def score_fixes(
@@ -255,6 +259,7 @@ def score_fixes(
         fixes_rejected=counters["fixes_rejected"],
         with_fixes=coverage(fixed, gt, True),
         without=coverage(plain, gt, False),
+        smoothed_coverage=coverage(smoothed, gt, True),
     )
 
 

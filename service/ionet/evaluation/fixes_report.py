@@ -15,24 +15,51 @@ from ionet.core.recording import Recording
 from ionet.core.with_fixes import COVERAGE_1, COVERAGE_2, FixPlan, FixScores, score_recording
 from ionet.evaluation.report import format_table
 
-HEADER = ("sequence", "fixes", "rejected", "filter", "smoothed", "pdr+filter", "reset",
-          "filter/reset", "smoothed/reset",
-          "1s fixed", "2s fixed", "1s plain", "2s plain")  # fmt: skip
+HEADER = (
+    "sequence",
+    "fixes",
+    "rejected",
+    "filter",
+    "smoothed",
+    "pdr+filter",
+    "reset",
+    "filter/reset",
+    "smoothed/reset",
+    "1s fixed",
+    "2s fixed",
+    "1s plain",
+    "2s plain",
+    "1s smoothed",
+    "2s smoothed",
+)
 
 
 def _row(name: str, s: FixScores) -> list[str | float | int]:
     nan = float("nan")
-    return [name, s.fixes_used + s.fixes_rejected, s.fixes_rejected, s.filter, s.smoothed,
-            s.pdr_filter, s.reset, s.filter / s.reset if s.reset else nan,
-            s.smoothed / s.reset if s.reset else nan, s.with_fixes.one, s.with_fixes.two,
-            s.without.one, s.without.two]  # fmt: skip
+    return [
+        name,
+        s.fixes_used + s.fixes_rejected,
+        s.fixes_rejected,
+        s.filter,
+        s.smoothed,
+        s.pdr_filter,
+        s.reset,
+        s.filter / s.reset if s.reset else nan,
+        s.smoothed / s.reset if s.reset else nan,
+        s.with_fixes.one,
+        s.with_fixes.two,
+        s.without.one,
+        s.without.two,
+        s.smoothed_coverage.one,
+        s.smoothed_coverage.two,
+    ]
 
 
 def fixes_report(
     recordings: list[Recording], plan: FixPlan, attachment: str, precision: str | None
 ) -> str:
     """Per recording and per dataset: absolute ATE [m] from the first fix, and the shares of
-    true positions inside the 1- and 2-sigma ellipses with fixes and without."""
+    true positions inside the 1- and 2-sigma ellipses with fixes, without, and smoothed."""
     rows, by_source = [], defaultdict(list)
     for k, rec in enumerate(recordings, 1):
         print(f"fixes: {k}/{len(recordings)} {rec.name}", file=sys.stderr, flush=True)

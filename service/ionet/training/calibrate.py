@@ -9,7 +9,11 @@ whose four shares miss a 2-D Gaussian's 39 % and 86 % by the least (sum of squar
 among those that leave REST's smoothing (core.with_fixes.smooth_track) on the same segments
 at most `SMOOTH_SLACK` less accurate than the current noise: a wider prior can buy coverage
 by letting the smoother turn whole walks to fit the fixes' noise (a gyro-bias prior of
-0.01 rad/s did: handheld ADVIO smoothed 10.8 to 15.6 m).
+0.01 rad/s did: handheld ADVIO smoothed 10.8 to 15.6 m). Then, the noise chosen, the factor
+on the smoothed covariance (`StrideNoise.smoothed_scale`, one of `SMOOTHED_SCALES`) whose
+smoothed poses' two shares miss the Gaussian's by the least: the smoother's covariance,
+from strides the noise takes as independent, is narrower than its errors, which carry the
+same drift over many strides.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ GRID: dict[str, tuple[float, ...]] = {
 }
 CONDITIONS = ("without", "with_fixes")
 SMOOTH_SLACK = 0.05  # a candidate's smoothed ATE may exceed the current noise's by this share
+SMOOTHED_SCALES = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
 
 
 @dataclass(frozen=True)
@@ -90,8 +95,14 @@ def coverages(segments: list[HeldOut], noise: StrideNoise) -> dict[str, dict[str
             got = coverage_of(f.track, f.cov, f.known, seg.gt, cond == "with_fixes")
             if got.n:
                 sums[cond] += (got.n, got.n * got.one, got.n * got.two)
-    return {c: {"n": int(s[0]), "one": s[1] / s[0] if s[0] else math.nan,
-                "two": s[2] / s[0] if s[0] else math.nan} for c, s in sums.items()}  # fmt: skip
+    return {
+        c: {
+            "n": int(s[0]),
+            "one": s[1] / s[0] if s[0] else math.nan,
+            "two": s[2] / s[0] if s[0] else math.nan,
+        }
+        for c, s in sums.items()
+    }
 
 
 def smoothed_ate(segments: list[HeldOut], noise: StrideNoise) -> float:
@@ -101,8 +112,32 @@ def smoothed_ate(segments: list[HeldOut], noise: StrideNoise) -> float:
     for seg in segments:
         smoothed = smooth_track(seg.track, seg.fixes, noise)
         if smoothed is not None:
-            ates.append(absolute_ate(smoothed, seg.gt, seg.fixes[0].t))
+            ates.append(absolute_ate(smoothed.track, seg.gt, seg.fixes[0].t))
     return float(np.mean(ates)) if ates else math.nan
+
+
+def smoothed_coverages(
+    segments: list[HeldOut], noise: StrideNoise, scales: tuple[float, ...]
+) -> list[dict[str, float]]:
+    """Pooled 1- and 2-sigma shares of the smoothed poses (and their count) for each factor
+    of `scales` on their covariance (the smoothing runs once, at `noise`'s own factor)."""
+    sums = np.zeros((len(scales), 3))
+    for seg in segments:
+        smoothed = smooth_track(seg.track, seg.fixes, replace(noise, smoothed_scale=1.0))
+        if smoothed is None:
+            continue
+        for k, scale in enumerate(scales):
+            got = coverage_of(smoothed.track, scale * smoothed.cov, smoothed.known, seg.gt, True)
+            if got.n:
+                sums[k] += (got.n, got.n * got.one, got.n * got.two)
+    return [
+        {"n": int(n), "one": one / n if n else math.nan, "two": two / n if n else math.nan}
+        for n, one, two in sums
+    ]
+
+
+def _smoothed_miss(c: dict[str, float]) -> float:
+    return (c["one"] - COVERAGE_1) ** 2 + (c["two"] - COVERAGE_2) ** 2 if c["n"] else 0.0
 
 
 def miss(cov: dict[str, dict[str, float]]) -> float:
@@ -132,12 +167,19 @@ def calibrate_group(
         m = miss(coverages(tune, cand))
         if m < best_miss and not smoothed_ate(tune, cand) > bound:
             best, best_miss = cand, m
+    shares = smoothed_coverages(tune, best, SMOOTHED_SCALES)
+    if any(c["n"] for c in shares):
+        misses = [_smoothed_miss(c) for c in shares]
+        best = replace(best, smoothed_scale=SMOOTHED_SCALES[misses.index(min(misses))])
 
     def judged(noise: StrideNoise) -> dict[str, Any]:
+        scale = (noise.smoothed_scale,)
         return {
             "noise": asdict(noise),
-            "tuned": coverages(tune, noise),
-            "test": coverages(test, noise),
+            "tuned": coverages(tune, noise)
+            | {"smoothed": smoothed_coverages(tune, noise, scale)[0]},
+            "test": coverages(test, noise)
+            | {"smoothed": smoothed_coverages(test, noise, scale)[0]},
             "smoothed_m": smoothed_ate(tune, noise),
         }
 
@@ -163,7 +205,7 @@ def calibrate(
 
 def uncertainty_block(result: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
     """The manifest's `uncertainty.attachments`: the calibrated noise, the defaults left out."""
-    keep = tuple(GRID)
+    keep = (*GRID, "smoothed_scale")
     return {g: {k: r["after"]["noise"][k] for k in keep} for g, r in result.items()}
 
 
@@ -176,10 +218,10 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
     lines = [
         "\nStride noise calibrated on the held-out tracks outside test (1- / 2-sigma coverage; "
         f"a 2-D Gaussian gives {COVERAGE_1:.0%} / {COVERAGE_2:.0%})\n",
-        "| attachment | segments tuned / test | noise (length_rel, heading, bias0, scale0) | "
-        "tuned, without fixes | with fixes | tuned, smoothed ATE m | test, without fixes | "
-        "with fixes |",
-        "|---|---|---|---|---|---|---|---|",
+        "| attachment | segments tuned / test | noise (length_rel, heading, bias0, scale0; "
+        "smoothed_scale) | tuned, without fixes | with fixes | smoothed | tuned, smoothed ATE m "
+        "| test, without fixes | with fixes | smoothed |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g, r in result.items():
         for when in ("before", "after"):
@@ -187,9 +229,11 @@ def markdown(result: dict[str, dict[str, Any]]) -> str:
             n = d["noise"]
             lines.append(
                 f"| {g} ({when}) | {r['segments']['tuned']} / {r['segments']['test']} | "
-                f"{n['length_rel']:g}, {n['heading']:g}, {n['bias0']:g}, {n['scale0']:g} | "
+                f"{n['length_rel']:g}, {n['heading']:g}, {n['bias0']:g}, {n['scale0']:g}; "
+                f"{n.get('smoothed_scale', 1.0):g} | "
                 f"{cell(d['tuned']['without'])} | {cell(d['tuned']['with_fixes'])} | "
-                f"{d.get('smoothed_m', math.nan):.2f} | "
-                f"{cell(d['test']['without'])} | {cell(d['test']['with_fixes'])} |"
+                f"{cell(d['tuned']['smoothed'])} | {d.get('smoothed_m', math.nan):.2f} | "
+                f"{cell(d['test']['without'])} | {cell(d['test']['with_fixes'])} | "
+                f"{cell(d['test']['smoothed'])} |"
             )
     return "\n".join(lines) + "\n"

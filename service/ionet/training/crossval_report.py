@@ -264,7 +264,7 @@ def _pooled(cells: list[dict[str, Any]]) -> dict[str, float | int | None]:
 def fixes_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Per dataset and all: mean absolute ATE [m] from the first fix of each way to use the
     fixes, the filter's and the smoother's ratio to reset-at-fixes and to PDR through the same
-    filter, the fix counts, and pooled coverage with fixes and without."""
+    filter, the fix counts, and pooled coverage with fixes, without and smoothed."""
     groups: dict[str, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         groups[r["source"]].append(r)
@@ -285,6 +285,8 @@ def fixes_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "fixes_rejected": sum(r["fixes_rejected"] for r in mine),
             "with_fixes": _pooled([r["with_fixes"] for r in mine]),
             "without": _pooled([r["without"] for r in mine]),
+            # Rows scored before the smoothed poses' coverage was: not measured.
+            "smoothed_coverage": _pooled([r.get("smoothed_coverage", {"n": 0}) for r in mine]),
         }
     return out
 
@@ -301,8 +303,8 @@ def fixes_markdown(summary: dict[str, Any], every_s: float, sigma_m: float) -> s
         "1- / 2-sigma ellipses (a 2-D Gaussian gives 39 % / 86 %)\n",
         "| group | n | filter | smoothed | PDR + filter | reset | filter / reset | "
         "smoothed / reset | filter / PDR + filter | fixes (rejected) | coverage with fixes | "
-        "without |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "without | smoothed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g, s in summary.items():
         a = s["ate"]
@@ -311,7 +313,7 @@ def fixes_markdown(summary: dict[str, Any], every_s: float, sigma_m: float) -> s
             f"{a['pdr_filter']:.2f} | {a['reset']:.2f} | **{s['filter_vs_reset']:.2f}** | "
             f"**{s['smoothed_vs_reset']:.2f}** | {s['filter_vs_pdr_filter']:.2f} | "
             f"{s['fixes_used'] + s['fixes_rejected']} ({s['fixes_rejected']}) | "
-            f"{pct(s['with_fixes'])} | {pct(s['without'])} |"
+            f"{pct(s['with_fixes'])} | {pct(s['without'])} | {pct(s['smoothed_coverage'])} |"
         )
     return "\n".join(lines) + "\n"
 
