@@ -7,7 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-PKG = Path(__file__).resolve().parents[1] / "service" / "ionet"
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "service" / "ionet"
 FORBIDDEN_IN_CORE = ("torch", "fastapi", "starlette", "uvicorn", "websockets", "prometheus_client")
 
 
@@ -91,7 +92,89 @@ def test_nothing_below_a_transport_imports_one() -> None:
 
 
 def test_the_python_client_needs_only_websockets_httpx_and_the_standard_library() -> None:
-    client = PKG.parents[1] / "clients" / "python" / "ionet_client"
+    client = ROOT / "clients" / "python" / "ionet_client"
     allowed = {"ionet_client", "websockets", "httpx", "__future__", *sys.stdlib_module_names}
     used = {name.split(".")[0] for names in imported_modules(client).values() for name in names}
     assert used - allowed == set()
+
+
+def _module_files() -> dict[str, Path]:
+    """Every module of the ionet package and of benchmarks/, by dotted name."""
+    out = {}
+    for base, folder in ((ROOT / "service", PKG), (ROOT, ROOT / "benchmarks")):
+        for path in folder.rglob("*.py"):
+            parts = path.relative_to(base).with_suffix("").parts
+            out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _type_only(tree: ast.Module) -> set[int]:
+    """ids of the import nodes under `if TYPE_CHECKING:` (never run)."""
+    return {
+        id(node)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and ast.unparse(block.test).endswith("TYPE_CHECKING")
+        for stmt in block.body
+        for node in ast.walk(stmt)
+    }
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the modules of ionet and benchmarks it imports, anywhere in its file (lazy
+    imports too), but under TYPE_CHECKING."""
+    files = _module_files()
+
+    def known(name: str) -> str | None:
+        while name and name not in files:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {}
+    for module, path in files.items():
+        tree = ast.parse(path.read_text())
+        skip, targets = _type_only(tree), set()
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                targets.update(known(a.name) for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                # `from pkg import sub` imports the submodule where there is one
+                targets.update(known(f"{node.module}.{a.name}") for a in node.names)
+        graph[module] = {t for t in targets if t is not None and t != module}
+    return graph
+
+
+def cycle_in(graph: dict[str, set[str]]) -> list[str] | None:
+    """A cycle of the graph (its modules in order), or None."""
+    done: set[str] = set()
+    for start in graph:
+        path, stack = [start], [iter(sorted(graph[start]))]
+        while stack:
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                done.add(path.pop())
+                stack.pop()
+            elif nxt in path:
+                return [*path[path.index(nxt) :], nxt]
+            elif nxt not in done:
+                path.append(nxt)
+                stack.append(iter(sorted(graph[nxt])))
+    return None
+
+
+def test_cycle_in_finds_a_ring() -> None:
+    assert cycle_in({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+    assert cycle_in({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+
+
+def test_no_module_imports_one_that_imports_it_benchmarks_included() -> None:
+    graph = import_graph()
+    assert "benchmarks.server" in graph and "ionet.core.tracker" in graph
+    assert cycle_in(graph) is None
+    # Nothing in the product imports the benchmarks.
+    assert not [
+        m
+        for m, deps in graph.items()
+        if m.startswith("ionet") and any(d.startswith("benchmarks") for d in deps)
+    ]
