@@ -3,10 +3,10 @@
 The HTTP handler converts a push and queues its rows (so the app gets its answer at once);
 the feed's task releases them in time order through the stream face (`api.stream_face`) into
 the same `Session` a WebSocket stream uses, so the poses are the ones a stream or REST gives
-for the same samples. Nobody reads
-the session's send queue over a socket: a drain task empties it, and the feed keeps the
-errors the session reports. A feed with no push for `FLUSH_IDLE_S` releases what it holds;
-one with none for `CLOSE_IDLE_S` ends its session (its poses stay readable).
+for the same samples. Nobody reads the session's send queue over a socket: a drain task
+empties it, and the feed keeps the errors the session reports. A feed with no push for
+`FLUSH_IDLE_S` releases what it holds; one with none for `CLOSE_IDLE_S` ends its session
+(its poses stay readable).
 """
 
 from __future__ import annotations
