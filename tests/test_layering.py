@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from graphs import cycle_in
+
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "service" / "ionet"
 FORBIDDEN_IN_CORE = ("torch", "fastapi", "starlette", "uvicorn", "websockets", "prometheus_client")
@@ -145,26 +147,9 @@ def import_graph() -> dict[str, set[str]]:
     return graph
 
 
-def cycle_in(graph: dict[str, set[str]]) -> list[str] | None:
-    """A cycle of the graph (its modules in order), or None."""
-    done: set[str] = set()
-    for start in graph:
-        path, stack = [start], [iter(sorted(graph[start]))]
-        while stack:
-            nxt = next(stack[-1], None)
-            if nxt is None:
-                done.add(path.pop())
-                stack.pop()
-            elif nxt in path:
-                return [*path[path.index(nxt) :], nxt]
-            elif nxt not in done:
-                path.append(nxt)
-                stack.append(iter(sorted(graph[nxt])))
-    return None
-
-
 def test_cycle_in_finds_a_ring() -> None:
     assert cycle_in({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+    assert cycle_in({"a": {"b"}, "b": {"c"}}) is None  # "c" calls nothing: no entry needed
     assert cycle_in({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
 
 

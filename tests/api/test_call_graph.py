@@ -25,6 +25,7 @@ import pytest
 import uvicorn
 from websockets.asyncio.client import connect as ws_connect
 
+from graphs import cycle_in
 from ionet.api.app import create_app
 from ionet.api.settings import Settings
 from ionet.core.synthetic import synthesize
@@ -32,8 +33,8 @@ from server_process import HOST, free_port
 
 TRANSPORTS = ("ionet.api.stream.route", "ionet.api.ingest.routes", "ionet.api.ingest.feed")
 FACE = "ionet.api.stream_face"
-# What a transport may call besides the face: reading frames and bodies, writing the send
-# queue to its socket, its own admission turn, auth, and the wire's parsing.
+# What a transport reaches only through the face (it may call its own admission turn, its
+# send queue, auth and the wire's parsing directly).
 BEHIND_THE_FACE = ("ionet.api.sessions.session", "ionet.api.service")
 
 
@@ -53,34 +54,6 @@ class Calls:
         caller = frame.f_back.f_globals.get("__name__", "")
         if callee != caller and callee.startswith("ionet.") and caller.startswith("ionet."):
             self.edges.add((caller, callee))
-
-
-def cycle(edges: set[tuple[str, str]]) -> list[str] | None:
-    """One cycle of the directed graph, or None."""
-    out: dict[str, list[str]] = {}
-    for a, b in edges:
-        out.setdefault(a, []).append(b)
-    state: dict[str, int] = {}  # 1 on the path, 2 done
-
-    def visit(node: str, path: list[str]) -> list[str] | None:
-        state[node] = 1
-        for nxt in out.get(node, []):
-            if state.get(nxt) == 1:
-                return [*path[path.index(nxt) :], node, nxt] if nxt in path else [node, nxt]
-            if nxt not in state and (found := visit(nxt, [*path, node])):
-                return found
-        state[node] = 2
-        return None
-
-    for node in list(out):
-        if node not in state and (found := visit(node, [])):
-            return found
-    return None
-
-
-def test_cycle_finds_a_callback() -> None:
-    assert cycle({("a", "b"), ("b", "c")}) is None
-    assert cycle({("a", "b"), ("b", "c"), ("c", "a")}) is not None
 
 
 @pytest.fixture(scope="module")
@@ -175,6 +148,10 @@ def test_a_stream_and_a_push_call_one_way_through_the_face(traced: tuple[str, Ca
     assert len(poses["poses"]) >= 50, poses
     edges = calls.edges
     assert {(t, FACE) for t in TRANSPORTS[::2]} <= edges  # both transports use the face
-    assert cycle(edges) is None, f"a call back into a module already left: {cycle(edges)}"
+    graph: dict[str, set[str]] = {}
+    for caller, callee in edges:
+        graph.setdefault(caller, set()).add(callee)
+    ring = cycle_in(graph)
+    assert ring is None, f"a call back into a module already left: {ring}"
     direct = sorted((a, b) for a, b in edges if a in TRANSPORTS and b in BEHIND_THE_FACE)
     assert not direct, f"transports driving sessions past the face: {direct}"
