@@ -9,6 +9,8 @@ import json
 import os
 import signal
 import socket
+import subprocess
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +25,7 @@ from websockets.exceptions import ConnectionClosed
 
 from ionet.core.synthetic import synthesize
 from ionet_client import StreamClient, connect
-from server_process import child_env, free_port, ionet_serve, running
+from server_process import ROOT, child_env, free_port, ionet_serve, running
 
 # Small limits so that every limit is cheap to hit; a 20 ms deadline makes batches across
 # devices dependable on a loaded 2-core machine.
@@ -122,6 +124,24 @@ def models(server: Server) -> list[dict[str, str]]:
         return list(client.ready["models"])
 
     return asyncio.run(ask())
+
+
+def replay(
+    url: str,
+    rows: np.ndarray,
+    folder: Path,
+    *args: str,
+    timeout: float = 60.0,
+    env: dict[str, str] | None = None,
+) -> subprocess.CompletedProcess[str]:
+    """`ionet replay --url URL --data folder/walk.csv ARGS`, as a user runs it: the rows
+    written there first at full precision (the recording is named user/walk)."""
+    data = folder / "walk.csv"
+    np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
+    cmd = [sys.executable, "-m", "ionet.cli", "replay", "--url", url, "--data", str(data), *args]
+    return subprocess.run(
+        cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=child_env(env)
+    )
 
 
 def walk(attachment: str = "handheld", seconds: float = 10.0, seed: int = 0) -> np.ndarray:

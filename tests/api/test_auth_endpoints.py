@@ -14,7 +14,6 @@ import csv
 import itertools
 import json
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import pytest
 from websockets.asyncio.client import connect as ws_connect
 
 from conftest import Server, closing, collect, serve, walk
+from conftest import replay as replay_to
 from ionet.api.auth import Scope, issue
 from ionet_client import (
     AsyncRestClient,
@@ -38,7 +38,6 @@ from ionet_client import (
     watch,
     watch_sync,
 )
-from server_process import ROOT, child_env
 
 SECRET = "another-test-secret-of-thirty-two-or-more"
 ENV = {"IONET_AUTH_SECRET": SECRET, "IONET_LOG_LEVEL": "info"}  # info: uvicorn logs URLs
@@ -308,24 +307,8 @@ def test_python_clients_with_a_token(secured: Server) -> None:
 
 
 def test_ionet_replay_with_a_token(secured: Server, tmp_path: Path) -> None:
-    data = tmp_path / "walk.csv"
-    np.savetxt(data, SAMPLES, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
-
     def replay(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-        cmd = [
-            sys.executable,
-            "-m",
-            "ionet.cli",
-            "replay",
-            "--url",
-            secured.ws,
-            "--data",
-            str(data),
-            *args,
-        ]
-        return subprocess.run(
-            cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env=child_env(env)
-        )
+        return replay_to(secured.ws, SAMPLES, tmp_path, *args, env=env)
 
     done = replay()
     assert done.returncode == 1 and "no_token" in done.stderr and "--token" in done.stderr

@@ -3,42 +3,21 @@
 from __future__ import annotations
 
 import csv
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from conftest import Server, serve, walk
-from server_process import ROOT, child_env
+from conftest import Server, replay, serve, walk
 
 
 @pytest.mark.parametrize("binary", [False, True], ids=["json", "binary"])
 def test_replay_writes_the_rest_poses(server: Server, tmp_path: Path, binary: bool) -> None:
     rows = walk("handheld", 5.0, seed=8)
     rows[:, 1:] = rows[:, 1:].astype(np.float32)  # so binary frames carry the same values
-    data = tmp_path / "walk.csv"
-    np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
     out = tmp_path / "poses.csv"
-    cmd = [
-        sys.executable,
-        "-m",
-        "ionet.cli",
-        "replay",
-        "--url",
-        server.ws,
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--frame",
-        "7",
-        *(["--binary"] if binary else []),
-    ]
-    done = subprocess.run(
-        cmd, cwd=ROOT, capture_output=True, text=True, timeout=60, env=child_env()
-    )
+    args = ["--out", str(out), "--frame", "7", *(["--binary"] if binary else [])]
+    done = replay(server.ws, rows, tmp_path, *args)
     assert done.returncode == 0, done.stderr
     assert "user/walk: 50 poses, 0 dropped" in done.stderr
     with out.open() as f:
@@ -55,24 +34,8 @@ def test_a_paced_replay_shows_its_progress(tmp_path: Path) -> None:
     """On the default stream rate (1.5x real time after a 5 s burst) a 20 s walk takes ~10 s:
     a note says why up front, and progress lines come every 2 s."""
     rows = walk("handheld", 20.0, seed=9)
-    data = tmp_path / "walk.csv"
-    np.savetxt(data, rows, delimiter=",", fmt="%.17g", header="t,ax,ay,az,gx,gy,gz", comments="")
     with serve(tmp_path / "ionet.log", env={"IONET_STREAM_RATE": "1.5"}) as srv:
-        cmd = [
-            sys.executable,
-            "-m",
-            "ionet.cli",
-            "replay",
-            "--url",
-            srv.ws,
-            "--data",
-            str(data),
-            "--out",
-            str(tmp_path / "poses.csv"),
-        ]
-        done = subprocess.run(
-            cmd, cwd=ROOT, capture_output=True, text=True, timeout=120, env=child_env()
-        )
+        done = replay(srv.ws, rows, tmp_path, "--out", str(tmp_path / "poses.csv"), timeout=120)
     assert done.returncode == 0, done.stderr
     lines = done.stderr.splitlines()
     assert "fair share" in lines[0] and "1.5x real time" in lines[0]
