@@ -25,19 +25,24 @@ def test_the_page_has_examples() -> None:
     assert len(examples()) == 4
 
 
-@pytest.mark.parametrize("index", range(4))
-def test_example_runs(server: Server, index: int, tmp_path: Path) -> None:
-    script = tmp_path / f"example{index}.py"
-    script.write_text(examples()[index])
+def run_example(code: str, server: Server, folder: Path) -> subprocess.CompletedProcess[str]:
+    """An example as a user runs it: its own file, the server's URLs in the environment."""
+    script = folder / "example.py"
+    script.write_text(code)
     env = child_env({"IONET_WS": server.ws, "IONET_HTTP": server.http})
-    done = subprocess.run(
+    return subprocess.run(
         [sys.executable, str(script)],
         capture_output=True,
         text=True,
         timeout=120,
         env=env,
-        cwd=tmp_path,
+        cwd=folder,
     )
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_example_runs(server: Server, index: int, tmp_path: Path) -> None:
+    done = run_example(examples()[index], server, tmp_path)
     assert done.returncode == 0, done.stderr
     assert "poses" in done.stdout
     if index == 0:  # "a phone lying still": it stays put, held still from its first pose
@@ -49,17 +54,7 @@ def test_example_runs(server: Server, index: int, tmp_path: Path) -> None:
 
 def test_the_package_readme_example_runs(server: Server, tmp_path: Path) -> None:
     (code,) = examples(PACKAGE_README)
-    script = tmp_path / "readme.py"
-    script.write_text(code)
-    env = child_env({"IONET_WS": server.ws, "IONET_HTTP": server.http})
-    done = subprocess.run(
-        [sys.executable, str(script)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=env,
-        cwd=tmp_path,
-    )
+    done = run_example(code, server, tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "29 poses streamed, 29 watched, 29 posted"
 
