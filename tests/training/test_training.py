@@ -183,6 +183,9 @@ def test_training_smoke_writes_a_usable_checkpoint(smoke_run) -> None:
     assert summary["spec"]["frame"] == "gravity" and summary["spec"]["offset"] == 0
     _net, again = load_checkpoint(out)
     assert again["config"] == summary["config"]
+    # Training flushes denormals for its own run only: the process computes them again after.
+    tiny = torch.tensor([1e-310], dtype=torch.float64)
+    assert (tiny * 0.5).item() > 0.0
 
 
 def test_onnx_export_matches_torch_and_int8_has_a_quantized_lstm(smoke_run, tmp_path) -> None:

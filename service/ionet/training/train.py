@@ -107,9 +107,25 @@ def fit(
     table: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train, keep the epoch with the lowest val loss, write checkpoint + summary to out_dir."""
-    torch.set_num_threads(cfg.threads)
-    # Denormal floats made the first epochs' backward passes about 6x slower.
+    # Denormal floats made the first epochs' backward passes about 6x slower. Flushing them
+    # is the process's floating-point state: it is undone after, or what runs next in the
+    # process (scoring, a test's float strategies) would run with it.
     torch.set_flush_denormal(True)
+    try:
+        return _fit(cfg, data_root, out_dir, recordings, progress, table)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _fit(
+    cfg: TrainConfig,
+    data_root: Path,
+    out_dir: Path,
+    recordings: list[Recording] | None,
+    progress: bool,
+    table: dict[str, Any] | None,
+) -> dict[str, Any]:
+    torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     out_dir.mkdir(parents=True, exist_ok=True)
