@@ -56,6 +56,27 @@ def test_two_fixes_find_the_heading_and_later_fixes_shrink_the_uncertainty() -> 
     assert f.sigma_heading() < 0.3 and f.cov()[0] < 4.0  # was pi before the second fix
 
 
+def test_after_one_fix_the_pose_holds_there_as_the_circle_walked_grows() -> None:
+    """One fix and no heading: the walker is somewhere on a circle of the distance walked
+    around it, so the pose is the fix and the covariance that circle's, both axes alike."""
+    f = PoseFilter()
+    f.step(0.1, 0.0, 0.1, NOISE, True)
+    f.fix(Fix(0.0, 100.0, 50.0, 2.0))
+    spreads = []
+    for _ in range(4):
+        walk(f, [0.1] * 50, [0.0] * 50)
+        cxx, _, cyy = f.cov()
+        spreads.append((cxx, cyy))
+    assert math.hypot(f.x - 100.0, f.y - 50.0) < 0.2 and not f.aligned
+    assert f.sigma_heading() > 3.0
+    r2 = 20.0**2  # 200 strides of 0.1 m
+    assert all(math.isclose(cxx, cyy, rel_tol=0.1) for cxx, cyy in spreads)
+    assert r2 / 2 < spreads[-1][0] < r2  # the circle's r^2 / 2 and the strides' noise
+    assert all(b[0] > a[0] for a, b in itertools.pairwise(spreads))
+    again = PoseFilter.from_state(json.loads(json.dumps(f.state_dict())))
+    assert again == f
+
+
 def test_an_outlier_is_rejected_and_counted_and_the_track_does_not_jump() -> None:
     f = PoseFilter()
     for k in range(300):

@@ -105,6 +105,6 @@ def test_fixes_are_scored_for_the_filter_pdr_and_reset(
     fixes, rejected, filt, smoothed, pdr, reset = (float(v) for v in row.split()[1:7])
     assert fixes >= 3 and rejected == 0
     # Every way of using the fixes stays within tens of metres on a walk whose plain track
-    # ends tens of metres off (docs/uncertainty.md has the numbers); smoothing uses later
-    # fixes too.
-    assert 0 < filt < 20 and 0 < pdr < 20 and 0 < reset < 20 and 0 < smoothed <= filt
+    # ends tens of metres off and whose first minute, 60 m walked, has one fix and so no
+    # heading (docs/uncertainty.md has the numbers); smoothing uses later fixes too.
+    assert 0 < filt < 30 and 0 < pdr < 30 and 0 < reset < 30 and 0 < smoothed < filt / 2

@@ -14,9 +14,11 @@ Frames: until a session's first fix its poses are in the local frame (the start 
 origin, its heading 0, both known exactly). A fix puts them in the app's world frame: the
 first one sets the position; the heading, unknown until then, comes from the dead reckoning
 fitted onto every fix so far (core.world_fit: a rotation known once its sigma is under
-0.2 rad) or from a fix's own heading. Until then each pose's covariance holds the fit's
-uncertainty (with one fix, stretching across the direction walked by the distance). From
-then on a fix whose innovation lies beyond the gate is rejected and counted, never applied.
+0.2 rad) or from a fix's own heading. Until then each pose is the fit's placement of the dead
+reckoning (its mean over the rotation's error: with one fix, the fix itself, a circle of the
+distance walked around it), its covariance the fit's plus what the dead reckoning added
+since the last fix. From then on a fix whose innovation lies beyond the gate is rejected and
+counted, never applied.
 
 Written with plain floats: a stride is a few dozen multiplications, where numpy's per-call
 cost would be the whole cost (the stream path runs it for every device ten times a second).
@@ -102,6 +104,34 @@ def _propagate(
     ]  # fmt: skip
 
 
+def _stride_cov(
+    P: list[float],
+    dl: float,
+    L: float,
+    c: float,
+    sn: float,
+    dt: float,
+    noise: StrideNoise,
+    moving: bool,
+) -> list[float]:
+    """A covariance after one stride of length L (the model's dl times the scale) along the
+    new heading (c, sn) = (cos, sin): F P F' plus the stride's noise (none for a still one)."""
+    out = _propagate(P, (-L * sn, L * sn * dt, dl * c), (L * c, -L * c * dt, dl * sn), dt)
+    if moving:
+        var_l = (noise.length_rel * dl) ** 2 + noise.length_abs**2
+        var_h = noise.heading**2
+        g_l = (c, sn, 0.0)
+        g_h = (-L * sn, L * c, 1.0)
+        for i in range(3):
+            for j in range(i, 3):
+                q = g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
+                out[N * i + j] += q
+                if j != i:
+                    out[N * j + i] += q
+    out[N * B + B] += noise.bias_walk**2
+    return out
+
+
 @dataclass
 class PoseFilter:
     """Mean (x, y, psi, b, s) and its covariance P (N x N, row-major), the frame and fix
@@ -122,6 +152,9 @@ class PoseFilter:
     rejected: int = 0
     started: bool = False  # the bias and scale priors are in P (set at the first stride)
     s: float = 1.0
+    # While placed by the fit: the covariance (as P) of what the dead reckoning added since
+    # the last fix, from the bias's and the scale's uncertainty and the strides' noise.
+    grown: list[float] = field(default_factory=lambda: [0.0] * N * N)
 
     def mean(self) -> tuple[float, ...]:
         return self.x, self.y, self.psi, self.b, self.s
@@ -136,41 +169,44 @@ class PoseFilter:
         psi = self.psi + dpsi - self.b * dt
         c, sn = math.cos(psi), math.sin(psi)
         L = self.s * dl
-        out = _propagate(P, (-L * sn, L * sn * dt, dl * c), (L * c, -L * c * dt, dl * sn), dt)
-        if moving:
-            var_l = (noise.length_rel * dl) ** 2 + noise.length_abs**2
-            var_h = noise.heading**2
-            g_l = (c, sn, 0.0)
-            g_h = (-L * sn, L * c, 1.0)
-            for i in range(3):
-                for j in range(i, 3):
-                    q = g_l[i] * g_l[j] * var_l + g_h[i] * g_h[j] * var_h
-                    out[N * i + j] += q
-                    if j != i:
-                        out[N * j + i] += q
-        out[N * B + B] += noise.bias_walk**2
-        self.P = out
-        if self.raw is not None:
+        self.P = _stride_cov(P, dl, L, c, sn, dt, noise, moving)
+        self.x, self.y, self.psi = self.x + L * c, self.y + L * sn, psi
+        if self.raw is not None and self.fit is not None:
             rx, ry, rpsi = self.raw
             rpsi += dpsi - self.b * dt
             self.raw = [rx + L * math.cos(rpsi), ry + L * math.sin(rpsi), rpsi]
-        self.x, self.y, self.psi = self.x + L * c, self.y + L * sn, psi
+            self.grown = _stride_cov(self.grown, dl, L, c, sn, dt, noise, moving)
+            self._placed()
 
-    def set_world(self, x: float, y: float, pos_var: float, psi: float, psi_var: float) -> None:
-        """Place the mean in the world frame with independent position and heading variances,
-        keeping the bias's and the scale's."""
+    def _placed(self) -> None:
+        """The mean and the position's covariance where the fit places the dead reckoning."""
+        assert self.raw is not None and self.fit is not None
+        self.x, self.y, (cxx, cxy, cyy) = self.fit.place(self.raw[0], self.raw[1])
+        g, P = self.grown, self.P
+        P[N * X + X], P[N * Y + Y] = cxx + g[N * X + X], cyy + g[N * Y + Y]
+        P[N * X + Y] = P[N * Y + X] = cxy + g[N * X + Y]
+        for i in (X, Y):  # the fit's errors are not the heading's, the bias's or the scale's
+            for j in (PSI, B, S):
+                P[N * i + j] = P[N * j + i] = 0.0
+
+    def set_world(
+        self, x: float, y: float, cov: tuple[float, float, float], psi: float, psi_var: float
+    ) -> None:
+        """Place the mean in the world frame with the position's covariance (cxx, cxy, cyy)
+        and the heading's variance independent, keeping the bias's and the scale's."""
         keep = self.P[N * B + B], self.P[N * S + S]
         self.x, self.y, self.psi = x, y, psi
         self.P = [0.0] * (N * N)
-        self.P[N * X + X] = self.P[N * Y + Y] = pos_var
+        self.P[N * X + X], self.P[N * Y + Y] = cov[0], cov[2]
+        self.P[N * X + Y] = self.P[N * Y + X] = cov[1]
         self.P[N * PSI + PSI] = psi_var
         self.P[N * B + B], self.P[N * S + S] = keep
         self.frame = "world"
 
     def place_by(self, fit: WorldFit) -> None:
         """`set_world` from a fit of the whole dead reckoning onto its fixes (`fit_onto`)."""
-        x, y, pos_var = fit.place(self.x, self.y)
-        self.set_world(x, y, pos_var, self.psi + fit.angle, fit.var)
+        x, y, cov = fit.place(self.x, self.y)
+        self.set_world(x, y, cov, self.psi + fit.angle, fit.var)
 
     def fix(self, f: Fix) -> bool:
         """Apply a fix; False where the gate rejected it (counted)."""
@@ -198,8 +234,10 @@ class PoseFilter:
             turn = f.heading - rpsi
             self.fit.angle = (turn + math.pi) % (2 * math.pi) - math.pi
             self.fit.var = (f.sigma_heading or 0.1) ** 2
-        x, y, pos_var = self.fit.place(rx, ry)
-        self.set_world(x, y, pos_var, rpsi + self.fit.angle, self.fit.var)
+        x, y, cov = self.fit.place(rx, ry)
+        self.set_world(x, y, cov, rpsi + self.fit.angle, self.fit.var)
+        self.grown = [0.0] * (N * N)
+        self.grown[N * B + B], self.grown[N * S + S] = self.P[N * B + B], self.P[N * S + S]
         if self.fit.var <= ALIGNED_RAD**2:
             self.aligned, self.raw, self.fit = True, None, None
 

@@ -2,9 +2,13 @@
 
 Fixes are drawn from the ground truth plus Gaussian noise, one every `every_s` from the first
 pose; the noise is seeded by the plan's seed and the recording's name, so that it is the
-same on every run and independent between recordings. Three ways to use them are scored on
-the same fixes, by their absolute error in the world frame (no alignment: the fixes give the
-frame) from the first fix:
+same on every run and independent between recordings. The world frame they are in is the
+truth's turned by an angle drawn the same way (`world_truth`): an app's frame (east-north,
+a floor plan's) has nothing to do with where the phone faced at the start, while the turn
+from a dataset's truth frame to the phone's start is the dataset's convention (the same on
+most of its walks), which the scores would otherwise repeat walk after walk.
+Three ways to use them are scored on the same fixes, by their absolute error in that world
+frame (no alignment: the fixes give the frame) from the first fix:
 
 * the filter (core.filter) as the service runs it, IONet's strides in;
 * PDR's steps through the same filter;
@@ -43,6 +47,16 @@ class FixPlan:
     every_s: float = 60.0
     sigma_m: float = 3.0
     seed: int = 0
+
+
+def world_truth(gt: GroundTruth, plan: FixPlan, name: str) -> GroundTruth:
+    """The truth in the app's world frame: turned about the origin by an angle drawn from
+    the plan's seed and recording `name`'s (a stream of its own: the fixes' noise is as it
+    was before the frame was turned)."""
+    rng = np.random.default_rng([plan.seed, zlib.crc32(name.encode()), 1])
+    a = rng.uniform(-math.pi, math.pi)
+    c, s = math.cos(a), math.sin(a)
+    return GroundTruth(gt.t, gt.xy @ np.array([[c, s], [-s, c]]), gt.valid)
 
 
 def draw_fixes(gt: GroundTruth, t0: float, t1: float, plan: FixPlan, name: str) -> list[Fix]:
@@ -265,11 +279,13 @@ def score_fixes(
 
 @dataclass(frozen=True)
 class FixRun:
-    """One recording scored with fixes, with the fixes and its poses without them."""
+    """One recording scored with fixes, with the fixes, its poses without them and the truth
+    in the fixes' world frame."""
 
     scores: FixScores
     plain: list[Pose]
     fixes: list[Fix]
+    world: GroundTruth
 
 
 def score_recording(
@@ -279,15 +295,16 @@ def score_recording(
     by `plan` and with them smoothed, beside `pdr` (PDR's track of it) through the filter."""
     assert rec.gt is not None
     plain = track(registry, rec.t, rec.imu, mode)
+    world = world_truth(rec.gt, plan, rec.name)
     fixes = []
     if plain.poses:
-        fixes = draw_fixes(rec.gt, plain.poses[0].t, plain.poses[-1].t, plan, rec.name)
+        fixes = draw_fixes(world, plain.poses[0].t, plain.poses[-1].t, plan, rec.name)
     fixed = track(registry, rec.t, rec.imu, mode, fixes=fixes)
     smoothed = track(registry, rec.t, rec.imu, mode, fixes=fixes, smoothed=True)
     # PDR's steps take the noise of the attachment IONet's filter used most.
     used = Counter(p.attachment for p in fixed.poses).most_common(1)
     noise = registry.stride_noise[used[0][0] if used else "handheld"]
     scores = score_fixes(
-        plain.poses, fixed.poses, smoothed.poses, pdr, fixes, noise, rec.gt, fixed.counters
+        plain.poses, fixed.poses, smoothed.poses, pdr, fixes, noise, world, fixed.counters
     )
-    return FixRun(scores, plain.poses, fixes)
+    return FixRun(scores, plain.poses, fixes, world)

@@ -6,7 +6,18 @@ walk had before it) with the fixed one; the rotation and translation that best m
 former onto the latter (weighted least squares, the 2-D Procrustes solution) place the track,
 and the rotation's variance, sigma^2 / sum(|u|^2 / sigma_i^2) over the pairs' offsets u from
 their centroid, says how well: with one fix it is unknown, with fixes spread over a walk it
-shrinks. The filter (core.filter) takes the heading as known once it is under `ALIGNED_RAD`.
+shrinks. Where the pairs disagree with a rigid fit by more than their sigmas say (the dead
+reckoning drifted between the fixes), both variances are scaled by the fit's reduced
+chi-square (with 2 fixes its one degree of freedom sees the distances disagree).
+
+`place` gives the least-squares (minimum mean-square error) position under that uncertainty,
+not the position at the fitted angle: a point r from the centroid turned by an angle error
+theta ~ N(0, var) lands at r (cos theta, sin theta) about the fitted direction, whose mean is
+exp(-var / 2) r along it. With one fix (the angle unknown) that is the fix itself, with the
+distance walked as its spread: the walker is somewhere on a circle of that radius, and its
+centre is the nearest guess. The covariance is the same angle error's, exactly (not a tangent
+line's): narrow along the radius, r^2 (1 - exp(-2 var)) / 2 across it. The filter
+(core.filter) takes the heading as known once its sigma is under `ALIGNED_RAD`.
 """
 
 from __future__ import annotations
@@ -42,15 +53,41 @@ class WorldFit:
             cross += wi * (ux * vy - uy * vx)
             dot += wi * (ux * vx + uy * vy)
             spread += wi * (ux * ux + uy * uy)
+        self.local_c, self.world_c, misfit = lc, wc, 1.0
         if len(self.pairs) > 1 and spread > 0.0:
             self.angle = math.atan2(cross, dot)
-            self.var = min(1.0 / spread, UNKNOWN_VAR)
-        self.local_c, self.world_c, self.centre_var = lc, wc, 1.0 / total
+            misfit = self._misfit(w)
+            self.var = min(misfit / spread, UNKNOWN_VAR)
+        self.centre_var = misfit / total
 
-    def place(self, rx: float, ry: float) -> tuple[float, float, float]:
-        """A dead-reckoned position in the world frame, and its variance (m^2): the centroid's
-        and the rotation's over the distance from it."""
+    def _misfit(self, w: list[float]) -> float:
+        """The fit's reduced chi-square (2n observations, 3 parameters), at least 1."""
+        chi2 = 0.0
+        for wi, (lx, ly, gx, gy, _) in zip(w, self.pairs, strict=True):
+            px, py = self._turned(lx, ly)
+            chi2 += wi * ((gx - self.world_c[0] - px) ** 2 + (gy - self.world_c[1] - py) ** 2)
+        return max(1.0, chi2 / (2 * len(self.pairs) - 3))
+
+    def _turned(self, rx: float, ry: float) -> tuple[float, float]:
+        """A dead-reckoned position's offset from the local centroid, turned by the angle."""
         c, s = math.cos(self.angle), math.sin(self.angle)
         ux, uy = rx - self.local_c[0], ry - self.local_c[1]
-        x, y = self.world_c[0] + c * ux - s * uy, self.world_c[1] + s * ux + c * uy
-        return x, y, self.centre_var + (ux * ux + uy * uy) * self.var
+        return c * ux - s * uy, s * ux + c * uy
+
+    def place(self, rx: float, ry: float) -> tuple[float, float, tuple[float, float, float]]:
+        """A dead-reckoned position in the world frame (the mean over the angle's error) and
+        its covariance (cxx, cxy, cyy), m^2: the centroid's and the angle error's."""
+        wx, wy = self._turned(rx, ry)
+        r2, v = wx * wx + wy * wy, self.var
+        k = math.exp(-v / 2)
+        along = r2 * ((1 + math.exp(-2 * v)) / 2 - k * k)  # r^2 var(cos theta)
+        across = r2 * (1 - math.exp(-2 * v)) / 2  # r^2 var(sin theta)
+        r = math.sqrt(r2)
+        ex, ey = (wx / r, wy / r) if r > 0 else (1.0, 0.0)
+        cv = self.centre_var
+        cov = (
+            cv + along * ex * ex + across * ey * ey,
+            (along - across) * ex * ey,
+            cv + along * ey * ey + across * ex * ex,
+        )
+        return self.world_c[0] + k * wx, self.world_c[1] + k * wy, cov

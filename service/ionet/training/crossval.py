@@ -222,17 +222,16 @@ def score_fixes_fold(
                 **asdict(got.scores),
             }
         )
-        arrays |= {f"{i}.{key}": a for key, a in _held_out(rec, got).items()}
+        arrays |= {f"{i}.{key}": a for key, a in _held_out(got).items()}
     arrays["names"] = np.array([r["sequence"] for r in rows])
     np.savez_compressed(out / f"fold{fold}" / HELD_OUT, allow_pickle=False, **arrays)
     log.info("%d held-out segments with fixes", len(rows))
     return rows
 
 
-def _held_out(rec: Recording, got: FixRun) -> dict[str, np.ndarray]:
-    assert rec.gt is not None
+def _held_out(got: FixRun) -> dict[str, np.ndarray]:
     t = np.array([p.t for p in got.plain])
-    truth, ok = positions_at(rec.gt, t)
+    truth, ok = positions_at(got.world, t)  # in the fixes' frame
     return {
         "t": t,
         "xy": np.array([(p.x, p.y) for p in got.plain]).reshape(-1, 2),
