@@ -110,9 +110,7 @@ async def walk_with_a_fix(
         # cross (two 2 px strokes 12 px long, drawn over the track) is there, partly under
         # the current pose's arrow while the pose, its heading unknown, holds at the fix.
         cx, cy = PlotScale(after["labels"]).px(fix["x"], fix["y"])
-        box = [
-            [math.floor(cx) + i, math.floor(cy) + j] for i in range(-6, 7) for j in range(-6, 7)
-        ]
+        box = [[math.floor(cx) + i, math.floor(cy) + j] for i in range(-6, 7) for j in range(-6, 7)]
         return {
             "default": default,
             "tapped": scale.metres(at[0] - canvas["left"], at[1] - canvas["top"]),

@@ -76,7 +76,8 @@ def fixes_report(
             warnings.simplefilter("ignore", RuntimeWarning)
             means.append([f"{source} (mean)", *np.nanmean(table, axis=0).tolist()])
     return (
-        f"fixes every {plan.every_s:g} s, sigma {plan.sigma_m:g} m (seed {plan.seed}); "
-        f"ATE [m] from the first fix, no alignment; coverage: a 2-D Gaussian gives "
+        f"fixes every {plan.every_s:g} s, sigma {plan.sigma_m:g} m (seed {plan.seed}), in a "
+        f"world frame turned per recording; ATE [m] from the first fix, no alignment; "
+        f"coverage: a 2-D Gaussian gives "
         f"{COVERAGE_1:.0%} (1s) and {COVERAGE_2:.0%} (2s)\n\n" + format_table(HEADER, rows + means)
     )

@@ -298,9 +298,10 @@ def fixes_markdown(summary: dict[str, Any], every_s: float, sigma_m: float) -> s
         return "-" if c["one"] is None else f"{c['one']:.0%} / {c['two']:.0%}"
 
     lines = [
-        f"\nWith a fix every {every_s:g} s (sigma {sigma_m:g} m, drawn from the truth): mean "
-        "absolute ATE [m] from the first fix; coverage: the share of true positions inside the "
-        "1- / 2-sigma ellipses (a 2-D Gaussian gives 39 % / 86 %)\n",
+        f"\nWith a fix every {every_s:g} s (sigma {sigma_m:g} m, drawn from the truth in a "
+        "world frame turned per recording): mean absolute ATE [m] from the first fix; "
+        "coverage: the share of true positions inside the 1- / 2-sigma ellipses (a 2-D "
+        "Gaussian gives 39 % / 86 %)\n",
         "| group | n | filter | smoothed | PDR + filter | reset | filter / reset | "
         "smoothed / reset | filter / PDR + filter | fixes (rejected) | coverage with fixes | "
         "without | smoothed |",
