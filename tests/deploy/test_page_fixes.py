@@ -96,6 +96,13 @@ async def walk_with_a_fix(
         at = round(canvas["left"] + tx), round(canvas["top"] + ty)
         await tap(dt, *at, touch=width < 800)
         await dt.wait_for("state.fixes.length === 1", 10, PROGRESS)
+        # The pixel holding the fix's centre as the fix is placed, where the plot's labels
+        # say: its cross's two strokes (2 px wide, drawn over the track) cover that pixel
+        # whole. (Later the pose, its heading unknown, holds at the fix: its arrow covers it.)
+        placed = await dt.js(CANVAS)
+        fix = await dt.js("state.fixes[0]")
+        cx, cy = PlotScale(placed["labels"]).px(fix["x"], fix["y"])
+        centre = await dt.js(f"{COLOURS_AT}([[{math.floor(cx)}, {math.floor(cy)}]])[0]")
         await dt.js(f"window.fed = 0; window.feed({json.dumps(events[half:])}, {PERIOD_MS})")
         await dt.wait_for(f"window.fed === {len(events) - half} && {ALL_SENT}", 120, PROGRESS)
         await dt.js("document.getElementById('stop').click()")
@@ -104,13 +111,6 @@ async def walk_with_a_fix(
         )
         await dt.js("window.scrollTo(0, 0)")
         shot = await dt.call("Page.captureScreenshot", format="png")
-        after = await dt.js(CANVAS)
-        fix = await dt.js("state.fixes[0]")
-        # The pixels around the fix's centre on the final plot, where its labels say: its
-        # cross (two 2 px strokes 12 px long, drawn over the track) is there, partly under
-        # the current pose's arrow while the pose, its heading unknown, holds at the fix.
-        cx, cy = PlotScale(after["labels"]).px(fix["x"], fix["y"])
-        box = [[math.floor(cx) + i, math.floor(cy) + j] for i in range(-6, 7) for j in range(-6, 7)]
         return {
             "default": default,
             "tapped": scale.metres(at[0] - canvas["left"], at[1] - canvas["top"]),
@@ -121,7 +121,7 @@ async def walk_with_a_fix(
             "sigma": await dt.js("document.getElementById('s-sigma').textContent"),
             "frame": await dt.js("document.getElementById('s-posframe').textContent"),
             "log": await dt.js("document.getElementById('log').innerText"),
-            "around": await dt.js(f"{COLOURS_AT}({json.dumps(box)})"),
+            "centre": centre,
             "png": base64.b64decode(shot["data"]),
         }
 
@@ -173,7 +173,5 @@ def test_a_tap_on_the_plot_is_a_fix_the_server_applies(tmp_path: Path, width: in
     assert got["sigma"] == f"±{major:.1f} m"
     assert got["frame"] == f"world since {first['t']:.1f} s"
     assert f"poses now in the world frame from t {first['t']:.2f} s" in got["log"], got["log"]
-    # The fix drawn where it is (test_page_uncertainty.py checks the cross's shape): the arrow
-    # (a triangle 18 px long) leaves a quarter of the cross's 40-odd pixels in sight at least.
-    orange = np.abs(np.array(got["around"]) - FIX_RGB).max(axis=1) <= 2
-    assert orange.sum() >= 8, orange.sum()
+    # The fix drawn where it is (test_page_uncertainty.py checks the cross's shape).
+    assert np.abs(np.array(got["centre"]) - FIX_RGB).max() <= 2, got["centre"]
