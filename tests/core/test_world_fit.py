@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ionet.core.with_fixes import _within
 from ionet.core.world_fit import UNKNOWN_VAR, WorldFit
 
 
@@ -16,10 +17,9 @@ def test_one_fix_places_the_walker_at_the_fix_and_holds_the_circle_walked() -> N
     x, y, (cxx, cxy, cyy) = fit.place(10.0, 0.0)
     assert fit.var == UNKNOWN_VAR and math.hypot(x - 100.0, y - 50.0) < 0.1
     # 10 m walked in a direction nobody knows: every point of that circle is inside 2 sigma.
-    det = cxx * cyy - cxy * cxy
-    for a in np.linspace(-math.pi, math.pi, 13):
-        ex, ey = 100.0 + 10.0 * math.cos(a) - x, 50.0 + 10.0 * math.sin(a) - y
-        assert (cyy * ex * ex - 2 * cxy * ex * ey + cxx * ey * ey) / det < 4.0
+    a = np.linspace(-math.pi, math.pi, 13)
+    err = np.column_stack([100.0 + 10.0 * np.cos(a) - x, 50.0 + 10.0 * np.sin(a) - y])
+    assert (_within(err, np.tile([cxx, cxy, cyy], (len(a), 1))) < 4.0).all()
 
 
 def test_the_placement_is_the_mean_and_covariance_of_the_turned_point() -> None:

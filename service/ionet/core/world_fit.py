@@ -79,9 +79,9 @@ class WorldFit:
         its covariance (cxx, cxy, cyy), m^2: the centroid's and the angle error's."""
         wx, wy = self._turned(rx, ry)
         r2, v = wx * wx + wy * wy, self.var
-        k = math.exp(-v / 2)
-        along = r2 * ((1 + math.exp(-2 * v)) / 2 - k * k)  # r^2 var(cos theta)
-        across = r2 * (1 - math.exp(-2 * v)) / 2  # r^2 var(sin theta)
+        k, k4 = math.exp(-v / 2), math.exp(-2 * v)  # E cos(theta), E cos(2 theta)
+        along = r2 * ((1 + k4) / 2 - k * k)  # r^2 var(cos theta)
+        across = r2 * (1 - k4) / 2  # r^2 var(sin theta)
         r = math.sqrt(r2)
         ex, ey = (wx / r, wy / r) if r > 0 else (1.0, 0.0)
         cv = self.centre_var
