@@ -5,11 +5,13 @@
 
 N `Tracker`s (the shipped models, `attachment: auto`) are fed the same synthetic handheld walk
 as 10-sample frames, interleaved as the service's event loop sees them, and their jobs are
-completed with zero displacements (no model runs: `benchmarks.ceiling` times those). It
-reports CPU microseconds per frame (`time.process_time`, so other load on a shared machine
-does not count) and, side by side in the same run, the cost of the same samples as one REST
-batch per device, whose per-call costs are paid once: the ratio says what the per-frame
-overhead still is.
+completed with zero displacements (no model runs: `benchmarks.ceiling` times those). The
+attachment classifier's votes are computed for the windows that want one, as the service's
+inference thread does, and counted apart from the event loop's part. It reports CPU
+microseconds per frame (`time.process_time`, so other load on a shared machine does not
+count) and, side by side in the same run, the cost of the same samples as one REST batch
+per device, whose per-call costs are paid once: the ratio says what the per-frame overhead
+still is.
 """
 
 from __future__ import annotations
@@ -22,19 +24,26 @@ import numpy as np
 
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import Tracker
+from ionet.core.tracker import Tracker, classes_of
 
 
-def streamed(registry: ModelRegistry, t: np.ndarray, x: np.ndarray, devices: int) -> float:
-    """CPU seconds for `devices` trackers to take t, x as 10-sample frames."""
+def streamed(
+    registry: ModelRegistry, t: np.ndarray, x: np.ndarray, devices: int
+) -> tuple[float, float]:
+    """CPU seconds for `devices` trackers to take t, x as 10-sample frames: the event loop's,
+    and the classifier's votes (the inference thread's in a service)."""
     trackers = [Tracker(registry, "auto") for _ in range(devices)]
+    votes_s = 0.0
     start = time.process_time()
     for lo in range(0, len(t), 10):
         for tracker in trackers:
             jobs = tracker.push(t[lo : lo + 10], x[lo : lo + 10])
             if jobs:
-                tracker.complete(jobs, np.zeros((len(jobs), 2)))
-    return time.process_time() - start
+                at = time.process_time()
+                proba = classes_of(registry, jobs)
+                votes_s += time.process_time() - at
+                tracker.complete(jobs, np.zeros((len(jobs), 2)), proba)
+    return time.process_time() - start - votes_s, votes_s
 
 
 def batched(registry: ModelRegistry, t: np.ndarray, x: np.ndarray, devices: int) -> float:
@@ -43,7 +52,7 @@ def batched(registry: ModelRegistry, t: np.ndarray, x: np.ndarray, devices: int)
     for _ in range(devices):
         tracker = Tracker(registry, "auto")
         jobs = tracker.push(t, x)
-        tracker.complete(jobs, np.zeros((len(jobs), 2)))
+        tracker.complete(jobs, np.zeros((len(jobs), 2)), classes_of(registry, jobs))
     return time.process_time() - start
 
 
@@ -57,14 +66,18 @@ def main(argv: list[str] | None = None) -> int:
     t, x = rec.t + 0.003, rec.imu  # off the grid: every grid sample is interpolated
     frames = args.devices * -(-len(t) // 10)
     print(f"{args.devices} trackers, {frames} frames of 10 samples ...", file=sys.stderr)
-    stream_s = streamed(registry, t, x, args.devices)
+    loop_s, votes_s = streamed(registry, t, x, args.devices)
     batch_s = batched(registry, t, x, args.devices)
-    per_frame = stream_s / frames * 1e6
+    per_frame = loop_s / frames * 1e6
     print("| path | CPU s | us per 10 samples | ratio to batch |")
     print("|---|---:|---:|---:|")
     print(
-        f"| streamed, 10-sample frames | {stream_s:.2f} | {per_frame:.0f} | "
-        f"{stream_s / batch_s:.1f} |"
+        f"| streamed, 10-sample frames: the event loop's | {loop_s:.2f} | {per_frame:.0f} | "
+        f"{loop_s / batch_s:.1f} |"
+    )
+    print(
+        f"| streamed: the classifier's votes, one window a call | {votes_s:.2f} | "
+        f"{votes_s / frames * 1e6:.0f} | {votes_s / batch_s:.1f} |"
     )
     print(f"| one batch per device | {batch_s:.2f} | {batch_s / frames * 1e6:.0f} | 1.0 |")
     print(f"\n100 real-time devices send 1000 frames/s: {per_frame / 1e3:.2f} of a core here.")

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import walk
-from ionet.api.batching import Batcher
+from ionet.api.batching import Batcher, workers_of
 from ionet.api.checkpoint_store import MemoryStore
 from ionet.api.prometheus import Metrics
 from ionet.api.sessions.checkpoints import CheckpointWriter
@@ -31,7 +31,7 @@ FRAME = 7  # frames that end mid-stride, so a checkpoint holds a partial stride
 def parts() -> Iterator[tuple[ModelRegistry, Batcher, Metrics]]:
     registry = ModelRegistry.load()
     metrics = Metrics()
-    batcher = Batcher(registry.models.values(), 8, 0.001, metrics)
+    batcher = Batcher(workers_of(registry), 8, 0.001, metrics)
     batcher.start()
     yield registry, batcher, metrics
     batcher.stop()

@@ -12,7 +12,7 @@ from ionet.core.filter import Fix
 from ionet.core.geodetic import FixFrame, GeoFix, MixedFixes
 from ionet.core.registry import ModelRegistry
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import Tracker, run_jobs, track
+from ionet.core.tracker import Tracker, classes_of, run_jobs, track
 
 LAT0, LON0 = 51.7520, -1.2577  # Oxford, where OxIOD was recorded
 A, E2 = 6378137.0, 6.69437999014e-3  # WGS84: semi-major axis (m), first eccentricity squared
@@ -88,7 +88,7 @@ def test_the_anchor_and_the_kind_resume(registry: ModelRegistry) -> None:
     tracker = Tracker(registry)
     tracker.add_fix(GeoFix(1.0, LAT0, LON0, 3.0))
     jobs = tracker.push(walk.t[:300], walk.imu[:300])
-    tracker.complete(jobs, run_jobs(registry, jobs))
+    tracker.complete(jobs, run_jobs(registry, jobs), classes_of(registry, jobs))
     resumed = Tracker.from_state(json.loads(json.dumps(tracker.state_dict())), registry)
     assert resumed.anchor == (LAT0, LON0)
     with pytest.raises(MixedFixes):

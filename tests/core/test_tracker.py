@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import json
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
@@ -16,7 +17,17 @@ from ionet.core.recording import Recording
 from ionet.core.registry import ModelRegistry
 from ionet.core.stops import insert_rests
 from ionet.core.synthetic import synthesize
-from ionet.core.tracker import Drops, Pose, Tracker, run_jobs, segments_of, track, trajectory_of
+from ionet.core.tracker import (
+    Drops,
+    Pose,
+    Tracker,
+    WindowJob,
+    classes_of,
+    run_jobs,
+    segments_of,
+    track,
+    trajectory_of,
+)
 from ionet.core.windows import windows_at
 
 
@@ -35,7 +46,9 @@ def stream(tracker: Tracker, t: np.ndarray, x: np.ndarray, sizes: list[int]) -> 
     bounds = np.cumsum([0, *sizes])
     for a, b in itertools.pairwise(bounds):
         jobs = tracker.push(t[a:b], x[a:b])
-        poses += tracker.complete(jobs, run_jobs(tracker.registry, jobs))
+        poses += tracker.complete(
+            jobs, run_jobs(tracker.registry, jobs), classes_of(tracker.registry, jobs)
+        )
     return poses
 
 
@@ -66,7 +79,9 @@ def test_which_windows_are_classified_does_not_depend_on_chunking(
     rec = synthesize("handheld", duration_s=13.0, seed=7)
     t = start_s + rec.t
     batch = Tracker(registry)
-    want = batch.complete(jobs := batch.push(t, rec.imu), run_jobs(registry, jobs))
+    want = batch.complete(
+        jobs := batch.push(t, rec.imu), run_jobs(registry, jobs), classes_of(registry, jobs)
+    )
     streamed = Tracker(registry)
     got = stream(streamed, t, rec.imu, [10] * (len(t) // 10) + [len(t) % 10])
     assert streamed.state_dict()["phase"] == batch.state_dict()["phase"]
@@ -172,6 +187,55 @@ def test_each_job_names_the_registry_model_of_its_attachment(
     for attachment in (*registry.attachments, "auto"):
         jobs = Tracker(registry, attachment).push(walk.t[:400], walk.imu[:400])
         assert jobs and all(j.model == registry.odometry(j.attachment).name for j in jobs)
+
+
+def _carried_walk() -> tuple[np.ndarray, np.ndarray]:
+    """20 s in a hand, then 20 s on a trolley: the classifier's votes change the class."""
+    a, b = synthesize("handheld", 20.0, seed=3), synthesize("trolley", 20.0, seed=4)
+    return np.concatenate([a.t, b.t + a.t[-1] + 0.01]), np.vstack([a.imu, b.imu])
+
+
+def test_one_model_names_its_windows_on_completion_as_the_cut_would(
+    registry: ModelRegistry,
+) -> None:
+    """Where every attachment runs one model, the tracker names a window in `complete`, so a
+    service runs the classifier beside the model, off its event loop. However late the
+    completions come, and whatever the client sets meanwhile, the poses and their
+    attachments are those of naming each window as it is cut (the tracker's other path,
+    which per-attachment models need)."""
+    assert registry.blind_model() is not None
+    t, x = _carried_walk()
+    overrides = {1500: "pocket", 2310: "auto"}  # sample index -> the client's choice
+    deferred, inline = Tracker(registry), Tracker(registry)
+    inline._blind = None  # the other path, on the same models
+    late: deque[list[WindowJob]] = deque()
+    got: list[Pose] = []
+    want: list[Pose] = []
+    for lo in range(0, len(t), 10):
+        if lo in overrides:
+            deferred.set_attachment(overrides[lo])
+            inline.set_attachment(overrides[lo])
+        jobs = inline.push(t[lo : lo + 10], x[lo : lo + 10])
+        want += inline.complete(jobs, run_jobs(registry, jobs))
+        late.append(deferred.push(t[lo : lo + 10], x[lo : lo + 10]))
+        while len(late) > 7 or (late and lo + 10 >= len(t)):  # 0.7 s behind, then the rest
+            jobs = late.popleft() + (late.popleft() if late else [])  # two frames' at once
+            got += deferred.complete(jobs, run_jobs(registry, jobs), classes_of(registry, jobs))
+    seen = [p.attachment for p in want]
+    assert {"handheld", "pocket", "trolley"} <= set(seen)  # votes, an override, votes again
+    assert [(p.t, p.x, p.y, p.psi, p.attachment, p.moving) for p in got] == [
+        (p.t, p.x, p.y, p.psi, p.attachment, p.moving) for p in want
+    ]
+    assert deferred.counters == inline.counters
+    assert deferred.state_dict() == inline.state_dict()
+
+
+def test_windows_to_classify_want_their_votes(registry: ModelRegistry, walk: Recording) -> None:
+    tracker = Tracker(registry)
+    jobs = tracker.push(walk.t[:300], walk.imu[:300])
+    assert any(j.classify for j in jobs) and {j.attachment for j in jobs} == {""}
+    with pytest.raises(ValueError, match="to classify"):
+        tracker.complete(jobs, run_jobs(registry, jobs))
 
 
 def test_completing_out_of_order_is_refused(registry: ModelRegistry, walk: Recording) -> None:
@@ -349,7 +413,7 @@ def test_a_stop_takes_back_the_length_of_the_strides_its_tests_found_quiet(
     t, x = with_rest(walk, 1500, noise=0.04)  # seen after two quiet strides, not at once
     tracker = Tracker(registry, "handheld")
     jobs = tracker.push(t, x)
-    poses = tracker.complete(jobs, run_jobs(registry, jobs))
+    poses = tracker.complete(jobs, run_jobs(registry, jobs), classes_of(registry, jobs))
     k = next(i for i, j in enumerate(jobs) if j.settled and j.t > 15.0)
     n, part = divmod(jobs[k].settled, 10)  # whole strides, and samples of the one before
     assert n >= 1 and not poses[k].moving and all(p.moving for p in poses[k - n : k])
@@ -420,7 +484,7 @@ def test_fixes_stream_bit_for_bit_as_in_one_batch(registry: ModelRegistry, walk:
             while pending and pending[0].t <= walk.t[b - 1]:
                 tracker.add_fix(pending.pop(0))  # at the latest with its time's samples
             jobs = tracker.push(walk.t[a:b], walk.imu[a:b])
-            poses += tracker.complete(jobs, run_jobs(registry, jobs))
+            poses += tracker.complete(jobs, run_jobs(registry, jobs), classes_of(registry, jobs))
         assert poses == batch.poses
     world = [p for p in batch.poses if p.t >= 2.0]
     assert {p.frame for p in world} == {"world"} and batch.poses[0].frame == "local"
@@ -447,7 +511,7 @@ def test_a_late_fix_is_applied_at_its_own_time_as_the_batch_applies_it(
                 tracker.add_fix(fixes[pending.pop(0)[1]])  # the 22 s fix before the 16 s one
                 last = len(poses)
             jobs = tracker.push(walk.t[a:b], walk.imu[a:b])
-            poses += tracker.complete(jobs, run_jobs(registry, jobs))
+            poses += tracker.complete(jobs, run_jobs(registry, jobs), classes_of(registry, jobs))
         assert not pending and poses[last:] == batch[last:] and poses[:last] != batch[:last]
         assert tracker.counters["fixes_used"] + tracker.counters["fixes_rejected"] == 4
 

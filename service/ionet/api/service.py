@@ -10,7 +10,7 @@ import gc
 import logging
 from typing import Any
 
-from ionet.api.batching import Batcher
+from ionet.api.batching import Batcher, workers_of
 from ionet.api.checkpoint_store import StateStore, open_store
 from ionet.api.drops import DROP_REASONS, count_drops
 from ionet.api.errors import ApiError, Code, draining
@@ -87,7 +87,7 @@ class Service:
             self.failure = f"loading models failed: {err}"
             return
         deadline_s = s.batch_deadline_ms / 1e3
-        self.batcher = Batcher(models.values(), s.batch_size, deadline_s, self.metrics)
+        self.batcher = Batcher(workers_of(registry), s.batch_size, deadline_s, self.metrics)
         self.batcher.start()
         self.metrics.declare(self.batcher.workers, DROP_REASONS, list(Code))
         self.metrics.loaded(registry.files())

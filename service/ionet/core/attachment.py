@@ -28,16 +28,25 @@ class AttachmentDetector:
     switches: int = 0
 
     def set_override(self, value: str) -> None:
+        self.override = self.parse(value)
+
+    def parse(self, value: str) -> str | None:
+        """The override `value` names (None for "auto"); ValueError for an unknown one."""
         if value != AUTO and value not in self.classes:
             raise ValueError(f"unknown attachment {value!r}; one of {(AUTO, *self.classes)}")
-        self.override = None if value == AUTO else value
+        return None if value == AUTO else value
 
-    def update(self, proba: np.ndarray | None) -> str:
-        """Attachment for the next window given its class probabilities (None: no classifier)."""
+    def name(self, moving: bool, proba: np.ndarray | None) -> str:
+        """The attachment of the next window: held while still, the vote where the classifier
+        scored it (`proba`), else the one before (an override wins in every case)."""
+        if not moving:
+            return self.resting()
+        return self.update(proba) if proba is not None else self.hold()
+
+    def update(self, proba: np.ndarray) -> str:
+        """Attachment for the next window given its class probabilities."""
         if self.override is not None:
             return self._switch_to(self.override)
-        if proba is None:
-            return self._switch_to(self.current or self.classes[0])
         best = self.classes[int(np.argmax(proba))]
         if self.current is None or best == self.current:
             self.candidate, self.votes = None, 0

@@ -181,6 +181,7 @@ class AttachmentClassifier:
 
     def __init__(self, entry: dict[str, Any], session: ort.InferenceSession):
         self.entry = entry
+        self.name: str = entry["name"]
         self.classes: tuple[str, ...] = tuple(entry["classes"])
         self.switch_windows = int(entry["switch_windows"])
         # Classified strides: every k-th window (the carry mode changes over seconds, and the
@@ -353,6 +354,13 @@ class ModelRegistry:
             [*self.defaults.values(), *([self.fallback] if self.fallback else [])]
         )
         return [self.models[n] for n in names]
+
+    def blind_model(self) -> str | None:
+        """The model every attachment runs on the same window, if one does (no gyro bias
+        subtracted by class): then a window's class is first wanted after the model, and the
+        classifier can run beside it (core.tracker defers the naming to `complete`)."""
+        served = self.served()
+        return served[0].name if len(served) == 1 and not self.bias_attachments else None
 
     def warmup(self, batch_sizes: Iterable[int]) -> None:
         """Run every served model and the classifier once at each batch size.

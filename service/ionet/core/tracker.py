@@ -6,8 +6,9 @@ attachment detector (held while still) -> the bias subtracted from the gyro (whe
 enables it) -> [model, run by the caller] -> no length and no turn while still -> heading drift
 elimination (core.drift, where the manifest enables it) -> integration -> poses.
 
-Inference is left to the caller (`push` returns jobs, `complete` takes their outputs) so the
-service can batch windows across devices; `track` runs the same steps on a whole recording.
+Inference is left to the caller (`push` returns jobs, `complete` takes their outputs, and the
+classifier's votes on the jobs that ask for one: `classes_of`) so the service can batch
+windows across devices; `track` runs the same steps on a whole recording.
 Windows of a segment's first 2 s are left-padded with its first sample (see `core.windows`).
 A gap in the samples (see `core.resample`) starts a new segment: the window refills from that
 point, the pose carries on from where it was, and no motion is invented across the gap.
@@ -64,7 +65,10 @@ class Pose:
 @dataclass
 class WindowJob:
     """One stride's window, ready for the model named `model` (the registry's choice for
-    `attachment`, the detector's, which its pose carries)."""
+    `attachment`, the detector's, which its pose carries). Where every attachment runs the
+    same model, the attachment is named in `complete` ("" until then), and `classify` says the
+    window goes to the classifier too (`classes_of`): its vote is then wanted only after the
+    model, so a service runs the classifier beside it, batched, off the event loop."""
 
     index: int
     t: float
@@ -73,6 +77,7 @@ class WindowJob:
     model: str
     moving: bool = True  # False: held still, the model's output is not used
     settled: int = 0  # a stop just seen: grid samples before it that were still too (core.motion)
+    classify: bool = False
 
 
 @dataclass(frozen=True)
@@ -128,6 +133,12 @@ class Tracker:
             switch_windows=-(-classifier.switch_windows // self.every) if classifier else 1,
         )
         self.detector.set_override(attachment)
+        self._override = self.detector.override  # as of the next window cut
+        # The model every window runs, where no class changes it: windows are then named in
+        # `complete`, and overrides set meanwhile wait there for their window (index, value).
+        self._blind = registry.blind_model() if classifier else None
+        self._overrides: list[tuple[int, str | None]] = []
+        self._moved = False  # a moving window has been cut: the detector has a class
         self.resampler = Resampler(self.shape.rate_hz)
         self.filter = PoseFilter(*initial)
         self._fixes: list[Fix] = []  # not yet due: applied at the first stride at their time
@@ -156,7 +167,16 @@ class Tracker:
 
     def set_attachment(self, value: str) -> None:
         """ "auto" returns to detection; any attachment overrides it from the next window."""
-        self.detector.set_override(value)
+        self._override = self.detector.parse(value)
+        if self._blind is not None and self._completed < self._issued:
+            self._overrides.append((self._issued, self._override))  # named in `complete`
+        else:
+            self.detector.override = self._override
+
+    def _overrides_until(self, index: int) -> None:
+        """Apply the overrides set before window `index` was cut."""
+        while self._overrides and self._overrides[0][0] <= index:
+            self.detector.override = self._overrides.pop(0)[1]
 
     @property
     def counters(self) -> dict[str, int]:
@@ -304,27 +324,21 @@ class Tracker:
         # from the stream's own clock, so that streams do not all score at once.
         phase = self._phase or 0  # set by push, from this stream's first grid sample
         scored = [(self._issued + phase + j) % self.every == 0 for j in range(len(rel))]
-        if self.detector.current is None and True in moving:
+        if not self._moved and True in moving:
             scored[moving.index(True)] = True  # the first moving window: a class at once
+            self._moved = True
         # No classifier runs where none ships or the client named the attachment, nor on a
         # phone at rest (a resting phone looks like a trolley; its class is the one before).
-        classifier = self.registry.classifier if self.detector.override is None else None
-        picked = [j for j, on in enumerate(scored) if on and moving[j]]
-        proba = None
-        if classifier is not None and picked:
-            proba = classifier.predict_proba(raw[picked].astype(np.float32))
+        classifier = self.registry.classifier if self._override is None else None
+        picked = [on and moving[j] and classifier is not None for j, on in enumerate(scored)]
+        if self._blind is not None:
+            return self._jobs(raw, moving, settled, picked, t)
+        votes = iter(())
+        if classifier is not None and True in picked:
+            votes = iter(classifier.predict_proba(raw[picked].astype(np.float32)))
         jobs: list[WindowJob] = []
-        row = 0
         for j in range(len(rel)):
-            if not moving[j]:
-                name = self.detector.resting()
-            elif classifier is None:
-                name = self.detector.update(None)
-            elif scored[j] and proba is not None:  # picked, so classified
-                name = self.detector.update(proba[row])
-                row += 1
-            else:
-                name = self.detector.hold()
+            name = self.detector.name(moving[j], next(votes) if picked[j] else None)
             if name in self.registry.bias_attachments:
                 fixed = raw[j].copy()
                 fixed[:, 3:6] -= biases[j]
@@ -337,33 +351,73 @@ class Tracker:
             self._issued += 1
         return jobs
 
-    def complete(self, jobs: list[WindowJob], out: np.ndarray) -> list[Pose]:
-        """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order."""
+    def _jobs(
+        self,
+        raw: np.ndarray,
+        moving: list[bool],
+        settled: list[int],
+        picked: list[bool],
+        t: np.ndarray,
+    ) -> list[WindowJob]:
+        """The windows of `_cut` where every class runs the blind model: named in `complete`."""
+        assert self._blind is not None
+        wins = raw.astype(np.float32)
+        jobs = []
+        for j in range(len(wins)):
+            t_end = float(t[j * self.stride])
+            job = WindowJob(
+                self._issued, t_end, wins[j], "", self._blind, moving[j], settled[j], picked[j]
+            )
+            jobs.append(job)
+            self._issued += 1
+        return jobs
+
+    def complete(
+        self, jobs: list[WindowJob], out: np.ndarray, proba: np.ndarray | None = None
+    ) -> list[Pose]:
+        """Integrate model outputs out [K, 2] = (dl, dpsi) of `jobs`, which must come in order;
+        `proba`: the class probabilities of those with `classify`, in order (`classes_of`)."""
         out = np.asarray(out, dtype=np.float64).reshape(len(jobs), 2)
         for k, job in enumerate(jobs):
             if job.index != self._completed + k:
                 raise ValueError(f"job {job.index} completed out of order")
+        names = self._names(jobs, proba)
         moving = [j.moving for j in jobs]
         if not all(moving):
             out = out.copy()  # the caller's array stays as the model gave it
             out[np.logical_not(moving)] = 0.0  # at rest: the pose holds, position and heading
         drift = self.registry.drift_attachments
-        active = [j.moving and j.attachment in drift for j in jobs]
+        active = [j.moving and name in drift for j, name in zip(jobs, names, strict=True)]
         dpsi = self.drift.step(out[:, 0], out[:, 1], active) if any(active) else out[:, 1]
-        poses = self._integrate(jobs, out[:, 0].tolist(), np.asarray(dpsi).tolist())
+        poses = self._integrate(jobs, names, out[:, 0].tolist(), np.asarray(dpsi).tolist())
         self._completed += len(jobs)
         return poses
 
-    def _integrate(self, jobs: list[WindowJob], dl: list[float], dpsi: list[float]) -> list[Pose]:
+    def _names(self, jobs: list[WindowJob], proba: np.ndarray | None) -> list[str]:
+        """Each job's attachment: as cut, or, for a blind model's, named here in order."""
+        if self._blind is None:
+            return [job.attachment for job in jobs]
+        wanted = sum(job.classify for job in jobs)
+        if wanted != (0 if proba is None else len(proba)):
+            raise ValueError(f"{wanted} window(s) to classify, {proba is not None} votes given")
+        votes = iter(() if proba is None else proba)
+        names = []
+        for job in jobs:
+            self._overrides_until(job.index)
+            names.append(self.detector.name(job.moving, next(votes) if job.classify else None))
+        self._overrides_until(self._completed + len(jobs))
+        return names
+
+    def _integrate(
+        self, jobs: list[WindowJob], names: list[str], dl: list[float], dpsi: list[float]
+    ) -> list[Pose]:
         """The filter's strides (core.filter) and the fixes due at each."""
         poses = []
-        for job, length, turn in zip(jobs, dl, dpsi, strict=True):
+        for job, name, length, turn in zip(jobs, names, dl, dpsi, strict=True):
             due: list[Fix] = []
             while self._fixes and self._fixes[0].t <= job.t:
                 due.append(self._fixes.pop(0))
-            stride = StrideInput(
-                job.t, job.settled, job.attachment, job.moving, length, turn, tuple(due)
-            )
+            stride = StrideInput(job.t, job.settled, name, job.moving, length, turn, tuple(due))
             poses.append(self._stride(stride))
         return poses
 
@@ -476,6 +530,7 @@ class Tracker:
         tr.drift = DriftEliminator.from_state(state["drift"])
         det = dict(state["detector"])
         tr.detector = AttachmentDetector(**{**det, "classes": tuple(det["classes"])})
+        tr._override, tr._moved = tr.detector.override, tr.detector.current is not None
         tr._segment, tr._count = int(state["segment"]), int(state["count"])
         # States saved before verified-rest bias (a block estimator's, with "pending") or
         # before the motion stage start those stages afresh.
@@ -503,6 +558,14 @@ def run_jobs(registry: ModelRegistry, jobs: list[WindowJob]) -> np.ndarray:
         batch = np.stack([jobs[k].window for k in idx])
         out[idx] = registry.model(name).predict(batch)
     return out
+
+
+def classes_of(registry: ModelRegistry, jobs: list[WindowJob]) -> np.ndarray | None:
+    """The class probabilities of the `jobs` to classify, in order (None where none is)."""
+    wanted = [job.window for job in jobs if job.classify]
+    if not wanted or registry.classifier is None:
+        return None
+    return registry.classifier.predict_proba(np.stack(wanted))
 
 
 def segments_of(poses: list[Pose]) -> list[tuple[float, float, str]]:
@@ -544,11 +607,11 @@ def track(
     for fix in fixes:
         tracker.add_fix(fix)
     jobs = tracker.push(t, x)
-    out = run_jobs(registry, jobs)
+    out, proba = run_jobs(registry, jobs), classes_of(registry, jobs)
     if smoothed and tracker._fixes:
-        poses, counters = _smoothed(registry, tracker, jobs, out, attachment, initial)
+        poses, counters = _smoothed(registry, tracker, jobs, out, proba, attachment, initial)
     else:
-        poses, counters = tracker.complete(jobs, out), tracker.counters
+        poses, counters = tracker.complete(jobs, out, proba), tracker.counters
     windows = Counter(j.model for j in jobs)
     return TrackResult(poses, segments_of(poses), counters, windows, tracker.anchor)
 
@@ -558,6 +621,7 @@ def _smoothed(
     tracker: Tracker,
     jobs: list[WindowJob],
     out: np.ndarray,
+    proba: np.ndarray | None,
     attachment: str,
     initial: tuple[float, float, float],
 ) -> tuple[list[Pose], dict[str, int]]:
@@ -566,18 +630,20 @@ def _smoothed(
     filtered forward with the fixes as gated updates, then smoothed back (core.smoother).
     The jobs' windows are inferred once; only the integration runs three times."""
     fixes = list(tracker._fixes)
-    plain = Tracker(registry, attachment, initial).complete(jobs, out)
+    plain = Tracker(registry, attachment, initial).complete(jobs, out, proba)
     fit = fit_onto([p.t for p in plain], [(p.x, p.y) for p in plain], fixes)
     if fit is None:
-        return tracker.complete(jobs, out), tracker.counters
+        return tracker.complete(jobs, out, proba), tracker.counters
     forward = Tracker(registry, attachment, initial, record=True)
     pf = forward.filter
     pf.place_by(fit)
     for f in fixes:
         forward.add_fix(f)
-    poses = forward.complete(jobs, out)
+    poses = forward.complete(jobs, out, proba)
     assert forward.strides is not None
-    counters = {**tracker.counters, "fixes_used": pf.used, "fixes_rejected": pf.rejected}
+    # What completing counts is the forward pass's: the rest is the samples' and windows'.
+    done = ("attachment_switches", "heading_corrections", "fixes_used", "fixes_rejected")
+    counters = {**tracker.counters, **{k: forward.counters[k] for k in done}}
     scales = {a: noise.smoothed_scale for a, noise in registry.stride_noise.items()}
     return smooth(poses, forward.strides, scales), counters
 

@@ -2,5 +2,6 @@
 
 from ionet.api.batching.batcher import Batcher
 from ionet.api.batching.model_thread import Model, ModelWorker
+from ionet.api.batching.voter import workers_of
 
-__all__ = ["Batcher", "Model", "ModelWorker"]
+__all__ = ["Batcher", "Model", "ModelWorker", "workers_of"]

@@ -54,7 +54,7 @@ STATE_VERSION = 1
 @dataclass
 class _Pending:
     jobs: list[WindowJob]
-    futures: list[asyncio.Future[np.ndarray]]
+    futures: list[asyncio.Future[np.ndarray]]  # the model's per job, then the classifier's
     stamp: float  # when the samples completing these strides arrived
 
 
@@ -286,6 +286,10 @@ class Session:
         stamp = time.monotonic()  # latency counts from here: the wait was the client's excess
         live = self._real_time.keeps_up(len(jobs))
         futures = [self.batcher.submit(j.model, j.window, live) for j in jobs]
+        if classifier := self.registry.classifier:  # the votes the tracker names windows by
+            futures += [
+                self.batcher.submit(classifier.name, j.window, live) for j in jobs if j.classify
+            ]
         self._pending.put_nowait(_Pending(jobs, futures, stamp))
         self._inflight += len(jobs)
         if self._inflight >= self.max_inflight:
@@ -299,11 +303,10 @@ class Session:
             while True:
                 item = await self._pending.get()
                 try:
-                    futures = item.futures  # mostly one: no gather task for it
-                    out = (
-                        [await futures[0]] if len(futures) == 1 else await asyncio.gather(*futures)
-                    )
-                    poses = self.tracker.complete(item.jobs, np.stack(out))
+                    done = [await future for future in item.futures]  # no gather task
+                    k = len(item.jobs)
+                    proba = np.stack(done[k:]) if len(done) > k else None
+                    poses = self.tracker.complete(item.jobs, np.stack(done[:k]), proba)
                     self._tell_rejected()
                     if not all(isfinite(p.x) and isfinite(p.y) and isfinite(p.psi) for p in poses):
                         raise FloatingPointError("a non-finite pose")  # never sent: not JSON
