@@ -77,7 +77,7 @@ class WindowJob:
     model: str
     moving: bool = True  # False: held still, the model's output is not used
     settled: int = 0  # a stop just seen: grid samples before it that were still too (core.motion)
-    classify: bool = False
+    classify: bool = False  # the classifier votes on this window too: `complete` wants it
 
 
 @dataclass(frozen=True)
@@ -397,9 +397,9 @@ class Tracker:
         """Each job's attachment: as cut, or, for a blind model's, named here in order."""
         if self._blind is None:
             return [job.attachment for job in jobs]
-        wanted = sum(job.classify for job in jobs)
-        if wanted != (0 if proba is None else len(proba)):
-            raise ValueError(f"{wanted} window(s) to classify, {proba is not None} votes given")
+        wanted, given = sum(job.classify for job in jobs), 0 if proba is None else len(proba)
+        if wanted != given:
+            raise ValueError(f"{wanted} window(s) to classify, {given} vote(s) given")
         votes = iter(() if proba is None else proba)
         names = []
         for job in jobs:
