@@ -228,6 +228,8 @@ def test_one_model_names_its_windows_on_completion_as_the_cut_would(
     ]
     assert deferred.counters == inline.counters
     assert deferred.state_dict() == inline.state_dict()
+    assert deferred.take_switches() == inline.counters["attachment_switches"] >= 2
+    assert deferred.take_switches() == 0  # each switch once
 
 
 def test_windows_to_classify_want_their_votes(registry: ModelRegistry, walk: Recording) -> None:

@@ -82,7 +82,8 @@ class WindowJob:
 
 @dataclass(frozen=True)
 class Drops:
-    """Samples dropped, and the gaps and attachment switches, over a span of a stream."""
+    """Samples dropped, and the gaps and attachment switches, over a span of a stream (a
+    stream's come from `Tracker.take_drops`, its switches from `take_switches`)."""
 
     duplicate: int = 0
     out_of_order: int = 0
@@ -164,6 +165,7 @@ class Tracker:
         self._completed = 0  # jobs integrated
         self._models: dict[str, str] = {}  # attachment -> model name, asked once each
         self._taken = self._drop_totals()  # as of the last take_drops
+        self._switched = 0  # as of the last take_switches
 
     def set_attachment(self, value: str) -> None:
         """ "auto" returns to detection; any attachment overrides it from the next window."""
@@ -198,23 +200,23 @@ class Tracker:
         }
 
     def _drop_totals(self) -> tuple[int, ...]:
-        """The counts behind `Drops`, in its field order."""
+        """The counts behind `Drops` that `push` makes, in its field order."""
         r = self.resampler
-        return (
-            r.dropped_duplicate,
-            r.dropped_out_of_order,
-            r.dropped_nonfinite,
-            r.gaps_sparse,
-            self.detector.switches,
-        )
+        return (r.dropped_duplicate, r.dropped_out_of_order, r.dropped_nonfinite, r.gaps_sparse)
 
     def take_drops(self) -> Drops:
-        """What was dropped (and the gaps and switches) since the previous call."""
+        """What was dropped (and the gaps) since the previous call; the switches come from
+        `take_switches` (`complete` makes them where it names the windows)."""
         now = self._drop_totals()
         if now == self._taken:
             return NO_DROPS  # the usual frame: nothing to build
         taken, self._taken = self._taken, now
         return Drops(*(a - b for a, b in zip(now, taken, strict=True)))
+
+    def take_switches(self) -> int:
+        """Attachment switches since the previous call."""
+        taken, self._switched = self._switched, self.detector.switches
+        return self._switched - taken
 
     def _model_for(self, attachment: str) -> str:
         name = self._models.get(attachment)
@@ -544,7 +546,7 @@ class Tracker:
         tr._trail = [(float(x), float(y), float(h)) for x, y, h in state.get("trail", [])]
         if "gait" in state:  # states from before the splice have none
             tr.gait.load(state["gait"])
-        tr._taken = tr._drop_totals()
+        tr._taken, tr._switched = tr._drop_totals(), tr.detector.switches
         return tr
 
 

@@ -307,6 +307,8 @@ class Session:
                     k = len(item.jobs)
                     proba = np.stack(done[k:]) if len(done) > k else None
                     poses = self.tracker.complete(item.jobs, np.stack(done[:k]), proba)
+                    if switched := self.tracker.take_switches():
+                        self.metrics.attachment_switches.inc(switched)
                     self._tell_rejected()
                     if not all(isfinite(p.x) and isfinite(p.y) and isfinite(p.psi) for p in poses):
                         raise FloatingPointError("a non-finite pose")  # never sent: not JSON
