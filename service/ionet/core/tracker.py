@@ -333,14 +333,14 @@ class Tracker:
         # phone at rest (a resting phone looks like a trolley; its class is the one before).
         classifier = self.registry.classifier if self._override is None else None
         picked = [on and moving[j] and classifier is not None for j, on in enumerate(scored)]
-        if self._blind is not None:
-            return self._jobs(raw, moving, settled, picked, t)
+        blind = self._blind  # a window is then named in `complete`, from its vote if picked
         votes = iter(())
-        if classifier is not None and True in picked:
+        if blind is None and classifier is not None and True in picked:
             votes = iter(classifier.predict_proba(raw[picked].astype(np.float32)))
         jobs: list[WindowJob] = []
         for j in range(len(rel)):
-            name = self.detector.name(moving[j], next(votes) if picked[j] else None)
+            vote = next(votes) if picked[j] and blind is None else None
+            name = "" if blind else self.detector.name(moving[j], vote)
             if name in self.registry.bias_attachments:
                 fixed = raw[j].copy()
                 fixed[:, 3:6] -= biases[j]
@@ -348,29 +348,11 @@ class Tracker:
             else:
                 win = raw[j].astype(np.float32)
             t_end = float(t[j * self.stride])
-            model = self._model_for(name)
-            jobs.append(WindowJob(self._issued, t_end, win, name, model, moving[j], settled[j]))
-            self._issued += 1
-        return jobs
-
-    def _jobs(
-        self,
-        raw: np.ndarray,
-        moving: list[bool],
-        settled: list[int],
-        picked: list[bool],
-        t: np.ndarray,
-    ) -> list[WindowJob]:
-        """The windows of `_cut` where every class runs the blind model: named in `complete`."""
-        assert self._blind is not None
-        wins = raw.astype(np.float32)
-        jobs = []
-        for j in range(len(wins)):
-            t_end = float(t[j * self.stride])
-            job = WindowJob(
-                self._issued, t_end, wins[j], "", self._blind, moving[j], settled[j], picked[j]
+            model = blind or self._model_for(name)
+            classify = blind is not None and picked[j]
+            jobs.append(
+                WindowJob(self._issued, t_end, win, name, model, moving[j], settled[j], classify)
             )
-            jobs.append(job)
             self._issued += 1
         return jobs
 
